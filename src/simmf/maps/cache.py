@@ -8,6 +8,7 @@ the lane graph and divider kinds.
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 from typing import Any
@@ -30,7 +31,7 @@ def _pack(polys: list[NDArray[np.float64] | None]) -> tuple[NDArray[np.float64],
 
 
 def _unpack(points: NDArray[np.float64], off: NDArray[np.int64]) -> list[NDArray[np.float64] | None]:
-    return [points[a:b] if b > a else None for a, b in zip(off[:-1], off[1:], strict=True)]
+    return [points[a:b] if b > a else None for a, b in itertools.pairwise(off)]
 
 
 def save_map(vmap: VectorMap, path: str | os.PathLike[str]) -> Path:
@@ -87,7 +88,7 @@ def load_map(path: str | os.PathLike[str]) -> VectorMap:
     lanes = tuple(
         Lane(
             lane_id=m["id"],
-            centerline=layer["lane_center"][i],
+            centerline=layer["lane_center"][i],  # type: ignore[arg-type]
             left_boundary=layer["lane_left"][i],
             right_boundary=layer["lane_right"][i],
             successors=tuple(m["successors"]),

@@ -191,7 +191,7 @@ class MapIndex:
 
     @functools.cached_property
     def lane_geometries(self) -> NDArray[Any]:
-        return shapely.linestrings([ln.centerline for ln in self.map.lanes]) if self.num_lanes else np.array([])
+        return np.array([shapely.LineString(ln.centerline) for ln in self.map.lanes], dtype=object)
 
     @functools.cached_property
     def lane_conflicts(self) -> sp.csr_matrix:
@@ -249,7 +249,7 @@ class MapIndex:
 
     # ------------------------------------------------------------------ areas
     def _polygon_tree(self, elems: tuple[PolygonElement, ...]) -> shapely.STRtree:
-        return shapely.STRtree(shapely.polygons([e.polygon for e in elems]) if elems else [])
+        return shapely.STRtree(np.array([shapely.Polygon(e.polygon) for e in elems], dtype=object))
 
     @functools.cached_property
     def crosswalk_tree(self) -> shapely.STRtree:
@@ -295,5 +295,6 @@ class MapIndex:
         if c == 0 or nl == 0:
             return sp.csr_matrix((c, nl), dtype=bool)
         tree = shapely.STRtree(self.lane_geometries)
-        ci, li = tree.query(shapely.polygons([e.polygon for e in self.map.crosswalks]), predicate="intersects")
+        polys = np.array([shapely.Polygon(e.polygon) for e in self.map.crosswalks], dtype=object)
+        ci, li = tree.query(polys, predicate="intersects")
         return sp.csr_matrix((np.ones(ci.size, bool), (ci, li)), shape=(c, nl))

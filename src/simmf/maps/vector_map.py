@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -106,7 +106,7 @@ def drop_dangling_references(lanes: Sequence[Lane]) -> tuple[list[Lane], int]:
     out: list[Lane] = []
     dropped = 0
     for ln in lanes:
-        changes = {}
+        changes: dict[str, Any] = {}
         for f in ("successors", "predecessors", "left_neighbors", "right_neighbors"):
             vals = getattr(ln, f)
             kept = tuple(x for x in vals if x in ids)

@@ -1,6 +1,6 @@
 """Scene model: agents as arrays with validity masks, coordinate frames and the on-disk cache."""
 
-from simmf.scene.frames import agent_to_world, wrap_angle, world_to_agent
+from simmf.scene.frames import agent_to_world, world_to_agent, wrap_angle
 from simmf.scene.scene import STATE_FIELDS, Scene, SceneValidationError
 from simmf.scene.types import AgentType, map_agent_type
 

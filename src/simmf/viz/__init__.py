@@ -1,0 +1,1 @@
+"""Pictures: maps, scenes, cliques and predictions (matplotlib, Agg backend)."""
