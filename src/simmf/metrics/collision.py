@@ -1,0 +1,517 @@
+"""Collision rate between predicted agents of the same scene in the same mode (scene consistency).
+
+Shapes (``method="shapes"``, default): vehicles and cyclists are oriented boxes (``sizes [A, 2]`` =
+length, width in metres, optionally enlarged by ``vehicle_margin``) with the predicted heading;
+pedestrians are discs of radius ``max(length, width) / 2``. Two agents collide at a step when their
+shapes' interiors overlap (touching does not count): box-box by the separating-axis theorem (4 axes),
+box-disc by the distance from the disc centre to the box, disc-disc by centre distance.
+``method="centre"`` reproduces Argoverse 2's ``compute_world_collisions``: centres closer than
+``centre_threshold`` (default 1.0 m).
+
+Mode ``k`` of every agent in one scene (``scene_ids``) is treated as one joint world, and an agent
+*collides in mode k* when it overlaps any other agent of its scene in mode ``k`` at some step where
+both are present (``mask``). Rates:
+
+* per agent (``unit="agent"``): ``sum_k w[a, k] * collided[a, k]`` with ``w`` the agent's normalised
+  ``prob`` row (uniform ``1/K`` without probabilities), averaged over present agents;
+  ``reduce="most_likely"`` instead scores only the scene's most likely world (highest mean member
+  probability; mode 0 without probabilities);
+* per pair (``unit="pair"``): colliding ``(pair, mode)`` mass over the number of same-scene pairs.
+
+Headings come from ``headings [A, K, T]`` or are derived from the path (:func:`path_headings`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike
+from torch import Tensor
+from torchmetrics import Metric
+
+from simmf.metrics.common import F64, I64, B, _to_numpy, check_per_agent, check_pred, check_prob
+from simmf.scene.types import AgentType
+
+CollisionMethod = Literal["shapes", "centre"]
+Reduce = Literal["mean", "most_likely"]
+Unit = Literal["agent", "pair"]
+
+#: Maximum number of pair-step-mode evaluations held in memory at once.
+_CHUNK_ELEMS = 2_000_000
+
+
+class CollisionFlags(NamedTuple):
+    """Result of :func:`collision_flags`.
+
+    ``agent [A, K]`` bool: the agent collides in that mode; ``pairs [P, 2]`` candidate same-scene pairs
+    (``i < j``; pairs not listed cannot collide); ``pair [P, K]`` bool; ``num_pairs``: number of
+    same-scene pairs of present agents; ``present [A]``: agents with at least one present step."""
+
+    agent: B
+    pairs: I64
+    pair: B
+    num_pairs: int
+    present: B
+
+
+# ---------------------------------------------------------------------------------------- geometry
+def path_headings(
+    pred: ArrayLike, init_heading: ArrayLike, init_xy: ArrayLike | None = None, min_step: float = 0.1
+) -> F64:
+    """Headings ``[A, K, T]`` (rad) along predicted paths ``[A, K, T, 2]``: the direction of the step
+    ``p[t-1] -> p[t]`` (``p[-1] = init_xy`` when given), carried forward from the previous step (from
+    ``init_heading [A]`` at the start) while the step is shorter than ``min_step`` metres."""
+    p = check_pred(pred)
+    a, k, t, _ = p.shape
+    h0 = check_per_agent(init_heading, a, "init_heading")
+    if init_xy is None:
+        prev = np.concatenate([p[:, :, :1], p[:, :, :-1]], axis=2)
+    else:
+        xy = _to_numpy(init_xy).astype(np.float64)
+        if xy.shape != (a, 2):
+            raise ValueError(f"'init_xy' must have shape [A={a}, 2], got {list(xy.shape)}")
+        prev = np.concatenate([np.broadcast_to(xy[:, None, None], (a, k, 1, 2)), p[:, :, :-1]], axis=2)
+    d = p - prev
+    ok = np.hypot(d[..., 0], d[..., 1]) >= min_step
+    ang = np.arctan2(d[..., 1], d[..., 0])
+    idx = np.where(ok, np.arange(t), -1)
+    last = np.maximum.accumulate(idx, axis=-1)
+    carried = np.take_along_axis(ang, np.maximum(last, 0), axis=-1)
+    return np.where(last >= 0, carried, h0[:, None, None])
+
+
+def _overlap_np(
+    ca: F64, ha: F64, half_a: F64, disc_a: B, cb: F64, hb: F64, half_b: F64, disc_b: B
+) -> B:
+    """Interior overlap of shape a and shape b (broadcast over leading dims; half extents ``[..., 2]``)."""
+    d = cb - ca
+    # disc-disc
+    ra, rb = half_a.max(axis=-1), half_b.max(axis=-1)
+    dd = (d**2).sum(axis=-1) < (ra + rb) ** 2
+    # box-box (SAT)
+    ua = np.stack([np.cos(ha), np.sin(ha)], axis=-1)
+    va = np.stack([-ua[..., 1], ua[..., 0]], axis=-1)
+    ub = np.stack([np.cos(hb), np.sin(hb)], axis=-1)
+    vb = np.stack([-ub[..., 1], ub[..., 0]], axis=-1)
+    sep = np.zeros(np.broadcast_shapes(d.shape[:-1], ha.shape, hb.shape), dtype=bool)
+    for n in (ua, va, ub, vb):
+        pa = half_a[..., 0] * np.abs((ua * n).sum(-1)) + half_a[..., 1] * np.abs((va * n).sum(-1))
+        pb = half_b[..., 0] * np.abs((ub * n).sum(-1)) + half_b[..., 1] * np.abs((vb * n).sum(-1))
+        sep |= np.abs((d * n).sum(-1)) >= pa + pb
+    bb = ~sep
+
+    # box-disc: box is the non-disc one
+    def box_disc(cbox: F64, ubox: F64, vbox: F64, half: F64, cdisc: F64, r: F64) -> B:
+        rel = cdisc - cbox
+        lx, ly = (rel * ubox).sum(-1), (rel * vbox).sum(-1)
+        qx = lx - np.clip(lx, -half[..., 0], half[..., 0])
+        qy = ly - np.clip(ly, -half[..., 1], half[..., 1])
+        return qx**2 + qy**2 < r**2
+
+    bd = box_disc(ca, ua, va, half_a, cb, rb)  # a box, b disc
+    db = box_disc(cb, ub, vb, half_b, ca, ra)  # b box, a disc
+    return np.where(disc_a & disc_b, dd, np.where(disc_a, db, np.where(disc_b, bd, bb)))
+
+
+def _check_sizes(sizes: ArrayLike, a: int) -> F64:
+    s = _to_numpy(sizes).astype(np.float64, copy=False)
+    if s.shape != (a, 2):
+        raise ValueError(f"'sizes' must have shape [A={a}, 2] (length, width in m), got {list(s.shape)}")
+    if not (np.isfinite(s).all() and (s > 0).all()):
+        raise ValueError("'sizes' must be positive finite metres")
+    return s
+
+
+def _same_scene_pairs(scene: I64, present: B) -> tuple[I64, int]:
+    """All ``i < j`` pairs of present agents in the same scene ``[P, 2]`` and their number."""
+    idx = np.flatnonzero(present)
+    order = idx[np.argsort(scene[idx], kind="stable")]
+    s_sorted = scene[order]
+    out = []
+    bounds = np.flatnonzero(np.diff(s_sorted)) + 1
+    for members in np.split(order, bounds):
+        if members.size > 1:
+            i, j = np.triu_indices(members.size, 1)
+            m = np.sort(members)
+            out.append(np.stack([m[i], m[j]], axis=1))
+    pairs = np.concatenate(out).astype(np.int64) if out else np.zeros((0, 2), dtype=np.int64)
+    return pairs, int(pairs.shape[0])
+
+
+def collision_flags(
+    pred: ArrayLike,
+    agent_types: ArrayLike,
+    sizes: ArrayLike,
+    scene_ids: ArrayLike | None = None,
+    headings: ArrayLike | None = None,
+    init_heading: ArrayLike | None = None,
+    init_xy: ArrayLike | None = None,
+    mask: ArrayLike | None = None,
+    method: CollisionMethod = "shapes",
+    centre_threshold: float = 1.0,
+    vehicle_margin: tuple[float, float] = (0.0, 0.0),
+) -> CollisionFlags:
+    """Which agents (and pairs) collide in each mode; see the module docstring.
+
+    Args:
+        pred: ``[A, K, T, 2]`` predicted positions (m), world frame.
+        agent_types: ``[A]`` AgentType codes (PEDESTRIAN -> disc, others -> box).
+        sizes: ``[A, 2]`` length, width (m).
+        scene_ids: ``[A]`` ints; agents collide only with agents of the same scene (None: one scene).
+        headings: ``[A, K, T]`` predicted headings (rad); else derived with :func:`path_headings` from
+            ``init_heading [A]`` (and ``init_xy [A, 2]``, the current positions, if given).
+        mask: ``[A, T]`` bool, steps at which an agent is present (None: all).
+        method: ``"shapes"`` or ``"centre"`` (AV2, distance < ``centre_threshold`` m).
+        vehicle_margin: metres added to (length, width) of boxes (ScePT's evaluation uses (1.0, 0.3)).
+    """
+    p = check_pred(pred)
+    a, k, t, _ = p.shape
+    types = check_per_agent(agent_types, a, "agent_types", np.int64)
+    scene = np.zeros(a, np.int64) if scene_ids is None else check_per_agent(scene_ids, a, "scene_ids", np.int64)
+    if mask is None:
+        m = np.ones((a, t), dtype=bool)
+    else:
+        m = _to_numpy(mask)
+        if m.shape != (a, t) or m.dtype != np.bool_:
+            raise ValueError(f"'mask' must be boolean [A={a}, T={t}], got {list(m.shape)} {m.dtype}")
+    if method not in ("shapes", "centre"):
+        raise ValueError(f"'method' must be 'shapes' or 'centre', got {method!r}")
+    present = m.any(axis=1)
+    pairs, num_pairs = _same_scene_pairs(scene, present)
+
+    is_disc = types == int(AgentType.PEDESTRIAN)
+    if method == "shapes":
+        sz = _check_sizes(sizes, a).copy()
+        sz[~is_disc] += np.asarray(vehicle_margin, dtype=np.float64)
+        half = sz / 2.0
+        if headings is not None:
+            hd = _to_numpy(headings).astype(np.float64, copy=False)
+            if hd.shape != (a, k, t) or not np.isfinite(hd).all():
+                raise ValueError(f"'headings' must be finite [A={a}, K={k}, T={t}] radians, got {list(hd.shape)}")
+        elif init_heading is not None:
+            hd = path_headings(p, init_heading, init_xy)
+        elif is_disc.all():
+            hd = np.zeros((a, k, t))
+        else:
+            raise ValueError("box collisions need 'headings' [A, K, T] or 'init_heading' [A] (rad)")
+        reach = np.hypot(half[:, 0], half[:, 1])  # bounding radius
+    else:
+        if not (centre_threshold > 0):
+            raise ValueError(f"'centre_threshold' must be positive metres, got {centre_threshold!r}")
+        half = np.zeros((a, 2))
+        hd = np.zeros((a, k, t))
+        reach = np.full(a, centre_threshold / 2.0)
+
+    # broad phase: axis-aligned bounds of every agent over its present steps and modes
+    mm = m[:, None, :, None]
+    lo = np.where(mm, p, np.inf).reshape(a, -1, 2).min(axis=1) - reach[:, None]
+    hi = np.where(mm, p, -np.inf).reshape(a, -1, 2).max(axis=1) + reach[:, None]
+    i, j = pairs[:, 0], pairs[:, 1]
+    cand = ((lo[i] < hi[j]) & (lo[j] < hi[i])).all(axis=1)
+    pairs = pairs[cand]
+    pair_hit = np.zeros((pairs.shape[0], k), dtype=bool)
+    step = max(1, _CHUNK_ELEMS // max(1, k * t))
+    for s0 in range(0, pairs.shape[0], step):
+        i, j = pairs[s0 : s0 + step, 0], pairs[s0 : s0 + step, 1]
+        both = (m[i] & m[j])[:, None, :]  # [P, 1, T]
+        if method == "centre":
+            d = p[j] - p[i]
+            hit = (d**2).sum(-1) < centre_threshold**2
+        else:
+            hit = _overlap_np(
+                p[i], hd[i], half[i][:, None, None], is_disc[i][:, None, None],
+                p[j], hd[j], half[j][:, None, None], is_disc[j][:, None, None],
+            )
+        pair_hit[s0 : s0 + step] = (hit & both).any(axis=2)
+    agent = np.zeros((a, k), dtype=bool)
+    np.logical_or.at(agent, pairs[:, 0], pair_hit)
+    np.logical_or.at(agent, pairs[:, 1], pair_hit)
+    return CollisionFlags(agent, pairs, pair_hit, num_pairs, present)
+
+
+def _weights(prob: F64 | None, a: int, k: int) -> F64:
+    if prob is None:
+        return np.full((a, k), 1.0 / k)
+    s = prob.sum(axis=1, keepdims=True)
+    return np.where(s > 0, prob / np.where(s > 0, s, 1.0), 1.0 / k)
+
+
+def _most_likely_world(prob: F64 | None, scene: I64, a: int, k: int) -> I64:
+    """Per agent ``[A]``: index of its scene's most likely world (mean member probability)."""
+    if prob is None:
+        return np.zeros(a, dtype=np.int64)
+    _, inv = np.unique(scene, return_inverse=True)
+    inv = inv.reshape(a)
+    s = np.zeros((int(inv.max()) + 1 if a else 0, k))
+    np.add.at(s, inv, prob)
+    return np.argmax(s, axis=1)[inv].astype(np.int64)
+
+
+def collision_rate_per_agent(
+    flags: CollisionFlags,
+    prob: ArrayLike | None = None,
+    scene_ids: ArrayLike | None = None,
+    reduce: Reduce = "mean",
+) -> F64:
+    """Per-agent collision rate ``[A]`` in [0, 1] (NaN for absent agents) from :func:`collision_flags`."""
+    a, k = flags.agent.shape
+    pr = check_prob(prob, a, k)
+    if reduce == "mean":
+        val = (_weights(pr, a, k) * flags.agent).sum(axis=1)
+    elif reduce == "most_likely":
+        scene = np.zeros(a, np.int64) if scene_ids is None else check_per_agent(scene_ids, a, "scene_ids", np.int64)
+        w = _most_likely_world(pr, scene, a, k)
+        val = flags.agent[np.arange(a), w].astype(np.float64)
+    else:
+        raise ValueError(f"'reduce' must be 'mean' or 'most_likely', got {reduce!r}")
+    return np.where(flags.present, val, np.nan)
+
+
+def collision_rate(
+    pred: ArrayLike,
+    agent_types: ArrayLike,
+    sizes: ArrayLike,
+    scene_ids: ArrayLike | None = None,
+    prob: ArrayLike | None = None,
+    reduce: Reduce = "mean",
+    unit: Unit = "agent",
+    **kwargs: Any,
+) -> float:
+    """Collision rate in [0, 1] (see module docstring); ``kwargs`` go to :func:`collision_flags`."""
+    fl = collision_flags(pred, agent_types, sizes, scene_ids, **kwargs)
+    a, k = fl.agent.shape
+    if unit == "agent":
+        v = collision_rate_per_agent(fl, prob, scene_ids, reduce)
+        ok = np.isfinite(v)
+        return float(v[ok].mean()) if ok.any() else float("nan")
+    if unit != "pair":
+        raise ValueError(f"'unit' must be 'agent' or 'pair', got {unit!r}")
+    if fl.num_pairs == 0:
+        return float("nan")
+    pr = check_prob(prob, a, k)
+    i, j = fl.pairs[:, 0], fl.pairs[:, 1]
+    if reduce == "mean":
+        w = _weights(pr, a, k)
+        mass = (0.5 * (w[i] + w[j]) * fl.pair).sum()
+    elif reduce == "most_likely":
+        scene = np.zeros(a, np.int64) if scene_ids is None else check_per_agent(scene_ids, a, "scene_ids", np.int64)
+        wl = _most_likely_world(pr, scene, a, k)
+        mass = fl.pair[np.arange(fl.pairs.shape[0]), wl[i]].sum()
+    else:
+        raise ValueError(f"'reduce' must be 'mean' or 'most_likely', got {reduce!r}")
+    return float(mass / fl.num_pairs)
+
+
+# ---------------------------------------------------------------------------------------- torch
+def _overlap_t(
+    ca: Tensor, ha: Tensor, half_a: Tensor, disc_a: Tensor, cb: Tensor, hb: Tensor, half_b: Tensor, disc_b: Tensor
+) -> Tensor:
+    d = cb - ca
+    ra, rb = half_a.amax(dim=-1), half_b.amax(dim=-1)
+    dd = (d**2).sum(-1) < (ra + rb) ** 2
+    ua = torch.stack([torch.cos(ha), torch.sin(ha)], dim=-1)
+    va = torch.stack([-ua[..., 1], ua[..., 0]], dim=-1)
+    ub = torch.stack([torch.cos(hb), torch.sin(hb)], dim=-1)
+    vb = torch.stack([-ub[..., 1], ub[..., 0]], dim=-1)
+    sep: Tensor | None = None
+    for n in (ua, va, ub, vb):
+        pa = half_a[..., 0] * (ua * n).sum(-1).abs() + half_a[..., 1] * (va * n).sum(-1).abs()
+        pb = half_b[..., 0] * (ub * n).sum(-1).abs() + half_b[..., 1] * (vb * n).sum(-1).abs()
+        s = (d * n).sum(-1).abs() >= pa + pb
+        sep = s if sep is None else sep | s
+    assert sep is not None
+    bb = ~sep
+
+    def box_disc(cbox: Tensor, ubox: Tensor, vbox: Tensor, half: Tensor, cdisc: Tensor, r: Tensor) -> Tensor:
+        rel = cdisc - cbox
+        lx, ly = (rel * ubox).sum(-1), (rel * vbox).sum(-1)
+        qx = lx - torch.maximum(torch.minimum(lx, half[..., 0]), -half[..., 0])
+        qy = ly - torch.maximum(torch.minimum(ly, half[..., 1]), -half[..., 1])
+        return qx**2 + qy**2 < r**2
+
+    bd = box_disc(ca, ua, va, half_a, cb, rb)
+    db = box_disc(cb, ub, vb, half_b, ca, ra)
+    return torch.where(disc_a & disc_b, dd, torch.where(disc_a, db, torch.where(disc_b, bd, bb)))
+
+
+def torch_path_headings(
+    pred: Tensor, init_heading: Tensor, init_xy: Tensor | None = None, min_step: float = 0.1
+) -> Tensor:
+    """Torch version of :func:`path_headings` -> ``[A, K, T]``."""
+    a, k, t, _ = pred.shape
+    if init_xy is None:
+        prev = torch.cat([pred[:, :, :1], pred[:, :, :-1]], dim=2)
+    else:
+        prev = torch.cat([init_xy.to(pred)[:, None, None].expand(a, k, 1, 2), pred[:, :, :-1]], dim=2)
+    d = pred - prev
+    ok = torch.linalg.vector_norm(d, dim=-1) >= min_step
+    ang = torch.atan2(d[..., 1], d[..., 0])
+    ar = torch.arange(t, device=pred.device).expand(a, k, t)
+    idx = torch.where(ok, ar, torch.full_like(ar, -1))
+    last = torch.cummax(idx, dim=-1).values
+    carried = torch.gather(ang, -1, last.clamp_min(0))
+    return torch.where(last >= 0, carried, init_heading.to(pred)[:, None, None].expand(a, k, t))
+
+
+def torch_collision_flags(
+    pred: Tensor,
+    agent_types: Tensor,
+    sizes: Tensor,
+    scene_ids: Tensor | None = None,
+    headings: Tensor | None = None,
+    init_heading: Tensor | None = None,
+    init_xy: Tensor | None = None,
+    mask: Tensor | None = None,
+    method: CollisionMethod = "shapes",
+    centre_threshold: float = 1.0,
+    vehicle_margin: tuple[float, float] = (0.0, 0.0),
+) -> tuple[Tensor, Tensor, Tensor, int, Tensor]:
+    """Torch version of :func:`collision_flags` -> ``(agent [A, K], pairs [P, 2], pair [P, K], num_pairs,
+    present [A])``. Pair enumeration runs on the host; the narrow phase runs on ``pred``'s device."""
+    if pred.ndim != 4 or pred.shape[-1] != 2:
+        raise ValueError(f"'pred' must have shape [A, K, T, 2], got {list(pred.shape)}")
+    a, k, t, _ = pred.shape
+    dev = pred.device
+    p = pred if pred.is_floating_point() else pred.float()
+    types = agent_types.to(dev).long()
+    if tuple(types.shape) != (a,):
+        raise ValueError(f"'agent_types' must have shape [A={a}], got {list(types.shape)}")
+    m = torch.ones((a, t), dtype=torch.bool, device=dev) if mask is None else mask.to(dev)
+    if tuple(m.shape) != (a, t) or m.dtype != torch.bool:
+        raise ValueError(f"'mask' must be boolean [A={a}, T={t}]")
+    if method not in ("shapes", "centre"):
+        raise ValueError(f"'method' must be 'shapes' or 'centre', got {method!r}")
+    present = m.any(dim=1)
+    scene = np.zeros(a, np.int64) if scene_ids is None else check_per_agent(scene_ids, a, "scene_ids", np.int64)
+    pairs_np, num_pairs = _same_scene_pairs(scene, present.cpu().numpy())
+    is_disc = types == int(AgentType.PEDESTRIAN)
+    if method == "shapes":
+        sz = sizes.to(device=dev, dtype=p.dtype)
+        if tuple(sz.shape) != (a, 2) or not bool(torch.isfinite(sz).all()) or bool((sz <= 0).any()):
+            raise ValueError(f"'sizes' must be positive finite [A={a}, 2] metres")
+        margin = torch.as_tensor(vehicle_margin, dtype=p.dtype, device=dev)
+        half = (sz + torch.where(is_disc[:, None], torch.zeros_like(margin), margin)) / 2.0
+        if headings is not None:
+            hd = headings.to(device=dev, dtype=p.dtype)
+            if tuple(hd.shape) != (a, k, t):
+                raise ValueError(f"'headings' must have shape [A={a}, K={k}, T={t}]")
+        elif init_heading is not None:
+            hd = torch_path_headings(p, init_heading, init_xy)
+        elif bool(is_disc.all()):
+            hd = torch.zeros((a, k, t), dtype=p.dtype, device=dev)
+        else:
+            raise ValueError("box collisions need 'headings' [A, K, T] or 'init_heading' [A] (rad)")
+        reach = torch.linalg.vector_norm(half, dim=-1)
+    else:
+        half = torch.zeros((a, 2), dtype=p.dtype, device=dev)
+        hd = torch.zeros((a, k, t), dtype=p.dtype, device=dev)
+        reach = torch.full((a,), centre_threshold / 2.0, dtype=p.dtype, device=dev)
+    inf = torch.tensor(float("inf"), dtype=p.dtype, device=dev)
+    mm = m[:, None, :, None].expand(a, k, t, 2)
+    lo = torch.where(mm, p, inf).reshape(a, -1, 2).amin(dim=1) - reach[:, None]
+    hi = torch.where(mm, p, -inf).reshape(a, -1, 2).amax(dim=1) + reach[:, None]
+    pairs = torch.as_tensor(pairs_np, dtype=torch.long, device=dev).reshape(-1, 2)
+    i, j = pairs[:, 0], pairs[:, 1]
+    cand = ((lo[i] < hi[j]) & (lo[j] < hi[i])).all(dim=1)
+    pairs = pairs[cand]
+    pair_hit = torch.zeros((pairs.shape[0], k), dtype=torch.bool, device=dev)
+    step = max(1, _CHUNK_ELEMS // max(1, k * t))
+    for s0 in range(0, int(pairs.shape[0]), step):
+        i, j = pairs[s0 : s0 + step, 0], pairs[s0 : s0 + step, 1]
+        both = (m[i] & m[j])[:, None, :]
+        if method == "centre":
+            hit = ((p[j] - p[i]) ** 2).sum(-1) < centre_threshold**2
+        else:
+            hit = _overlap_t(
+                p[i], hd[i], half[i][:, None, None], is_disc[i][:, None, None],
+                p[j], hd[j], half[j][:, None, None], is_disc[j][:, None, None],
+            )
+        pair_hit[s0 : s0 + step] = (hit & both).any(dim=2)
+    counts = torch.zeros((a, k), dtype=torch.int64, device=dev)
+    counts.index_add_(0, pairs[:, 0], pair_hit.long())
+    counts.index_add_(0, pairs[:, 1], pair_hit.long())
+    return counts > 0, pairs, pair_hit, num_pairs, present
+
+
+class CollisionRate(Metric):
+    """Collision rate accumulated over batches (``scene_ids`` local to each ``update``); ``compute()``
+    returns the agent-level or pair-level rate in [0, 1] per ``unit``. See :func:`collision_rate`."""
+
+    full_state_update = False
+    higher_is_better = False
+    is_differentiable = False
+    collided: Tensor
+    count: Tensor
+
+    def __init__(
+        self,
+        unit: Unit = "agent",
+        reduce: Reduce = "mean",
+        method: CollisionMethod = "shapes",
+        centre_threshold: float = 1.0,
+        vehicle_margin: tuple[float, float] = (0.0, 0.0),
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(**kwargs)
+        if unit not in ("agent", "pair") or reduce not in ("mean", "most_likely"):
+            raise ValueError(f"bad unit/reduce {unit!r}/{reduce!r}; expected agent|pair and mean|most_likely")
+        self.unit, self.reduce, self.method = unit, reduce, method
+        self.centre_threshold, self.vehicle_margin = float(centre_threshold), vehicle_margin
+        self.add_state("collided", default=torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
+        self.add_state("count", default=torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
+
+    def update(
+        self,
+        pred: Tensor,
+        agent_types: Tensor,
+        sizes: Tensor,
+        scene_ids: Tensor | None = None,
+        headings: Tensor | None = None,
+        init_heading: Tensor | None = None,
+        init_xy: Tensor | None = None,
+        mask: Tensor | None = None,
+        prob: Tensor | None = None,
+    ) -> None:
+        agent, pairs, pair_hit, num_pairs, present = torch_collision_flags(
+            pred, agent_types, sizes, scene_ids, headings, init_heading, init_xy, mask,
+            self.method, self.centre_threshold, self.vehicle_margin,
+        )
+        a, k = agent.shape
+        dev = agent.device
+        if prob is not None:
+            pr = prob.to(device=dev, dtype=torch.float64)
+            s = pr.sum(dim=1, keepdim=True)
+            w = torch.where(s > 0, pr / torch.where(s > 0, s, torch.ones_like(s)), torch.full_like(pr, 1.0 / k))
+        else:
+            w = torch.full((a, k), 1.0 / k, dtype=torch.float64, device=dev)
+        if self.reduce == "most_likely":
+            if prob is None:
+                wl = torch.zeros(a, dtype=torch.long, device=dev)
+            else:
+                sc = torch.zeros(a, dtype=torch.long, device=dev) if scene_ids is None else scene_ids.to(dev).long()
+                _, inv = torch.unique(sc, return_inverse=True)
+                tot = torch.zeros((int(inv.max()) + 1, k), dtype=torch.float64, device=dev)
+                tot.index_add_(0, inv, prob.to(device=dev, dtype=torch.float64))
+                wl = tot.argmax(dim=1)[inv]
+        i, j = pairs[:, 0], pairs[:, 1]
+        if self.unit == "agent":
+            if self.reduce == "mean":
+                val = (w * agent).sum(dim=1)
+            else:
+                val = agent[torch.arange(a, device=dev), wl].to(torch.float64)
+            self.collided += val[present].sum().to(self.collided.device)
+            self.count += present.sum().to(device=self.count.device, dtype=torch.float64)
+        else:
+            if self.reduce == "mean":
+                mass = (0.5 * (w[i] + w[j]) * pair_hit).sum()
+            else:
+                mass = pair_hit[torch.arange(pairs.shape[0], device=dev), wl[i]].sum().to(torch.float64)
+            self.collided += mass.to(self.collided.device)
+            self.count += float(num_pairs)
+
+    def compute(self) -> Tensor:
+        return torch.where(
+            self.count > 0, self.collided / self.count.clamp_min(1.0), torch.full_like(self.collided, float("nan"))
+        )
