@@ -5,6 +5,8 @@ from __future__ import annotations
 import enum
 from collections.abc import Mapping
 
+import numpy as np
+
 
 class AgentType(enum.IntEnum):
     """Agent categories. Stored as ``int8`` in :class:`~simmf.scene.Scene` arrays."""
@@ -18,7 +20,8 @@ class AgentType(enum.IntEnum):
         """Parse a name (case-insensitive) or an integer code; raise ``ValueError`` naming the value."""
         if isinstance(value, AgentType):
             return value
-        if isinstance(value, int):
+        if isinstance(value, (int, np.integer)):
+            value = int(value)
             try:
                 return cls(value)
             except ValueError:

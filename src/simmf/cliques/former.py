@@ -1,0 +1,429 @@
+"""Public API: :class:`CliqueFormer`, :func:`form_cliques`, :func:`form_cliques_over_time`,
+:func:`form_cliques_from_states` and the :class:`CliqueResult` with its explanations.
+
+Pipeline for one snapshot (all steps vectorised over pairs, in blocks of ``chunk_agents`` agents):
+candidate pairs (STRtree over swept boxes) -> closest future distance -> lane relation ->
+direction -> barrier -> alpha (:mod:`simmf.cliques.combine`) -> components + community split
+(:mod:`simmf.cliques.partition`).
+
+Without a map (ETH/UCY) the barrier and lane criteria are skipped: their gates are 1 and there is
+no lane term; :attr:`CliqueResult.skipped` names them. A map without dividers (or lanes) simply
+blocks (or relates) nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from simmf.cliques.barrier import blocked_by_barrier
+from simmf.cliques.combine import combine_alpha, reason_names
+from simmf.cliques.config import CliqueConfig
+from simmf.cliques.direction import direction_relevant, receding
+from simmf.cliques.distance import (
+    candidate_pair_chunks,
+    closest_future_distance,
+    distance_term,
+    propagation_velocity,
+)
+from simmf.cliques.lanes import LaneContext, build_lane_context, lane_relation
+from simmf.cliques.partition import partition
+from simmf.maps.vector_map import VectorMap
+from simmf.scene.scene import Scene
+from simmf.scene.types import AgentType
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+
+STAGES: tuple[str, ...] = ("prepare", "candidates", "distance", "lanes", "direction", "barrier", "combine",
+                           "partition")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CliqueResult:
+    """Cliques of one snapshot of ``N`` agents, with the graph they came from.
+
+    ``clique_ids [N]`` int64 (-1: agent not valid); ``edges [E, 2]`` (``i < j``, sorted) with
+    ``weights [E]`` (alpha) and ``edge_distance [E]`` (closest future distance, m); ``pruned_pairs
+    [P, 2]`` pairs that had a positive distance or lane term but lost their edge, with
+    ``pruned_reasons [P]`` (bit mask, :data:`simmf.cliques.combine.REASON_NAMES`) and
+    ``pruned_distance [P]`` (m). ``valid [N]``, ``xy [N, 2]`` (m), ``types [N]`` and ``agent_lane
+    [N]`` (lane index, -1 none / not computed) describe the snapshot; ``t`` is the scene timestep
+    (None for a bare snapshot); ``skipped`` names criteria switched on but skipped (no map);
+    ``timings`` holds seconds per stage (see :data:`STAGES`).
+    """
+
+    clique_ids: I64
+    edges: I64
+    weights: F64
+    edge_distance: F64
+    pruned_pairs: I64
+    pruned_reasons: NDArray[np.uint8]
+    pruned_distance: F64
+    valid: NDArray[np.bool_]
+    xy: F64
+    types: NDArray[np.int8]
+    agent_lane: I64
+    config: CliqueConfig
+    t: int | None = None
+    skipped: tuple[str, ...] = ()
+    timings: dict[str, float] = dataclasses.field(default_factory=dict)
+
+    @property
+    def num_agents(self) -> int:
+        return int(self.clique_ids.shape[0])
+
+    @property
+    def num_cliques(self) -> int:
+        return int(self.clique_ids.max()) + 1 if self.clique_ids.size and self.clique_ids.max() >= 0 else 0
+
+    def cliques(self) -> list[I64]:
+        """Members (sorted agent indices) of each clique, by clique id."""
+        ids = self.clique_ids
+        act = np.flatnonzero(ids >= 0)
+        order = act[np.argsort(ids[act], kind="stable")]
+        splits = np.flatnonzero(np.diff(ids[order])) + 1
+        return [np.sort(g) for g in np.split(order, splits)] if order.size else []
+
+    def clique_sizes(self) -> I64:
+        """``[num_cliques]`` number of members per clique."""
+        ids = self.clique_ids[self.clique_ids >= 0]
+        return np.bincount(ids, minlength=self.num_cliques).astype(np.int64)
+
+    def adjacency(self) -> sp.csr_matrix:
+        """Symmetric ``[N, N]`` CSR of edge weights."""
+        n = self.num_agents
+        i, j = self.edges[:, 0], self.edges[:, 1]
+        return sp.csr_matrix(
+            (np.concatenate([self.weights, self.weights]), (np.concatenate([i, j]), np.concatenate([j, i]))),
+            shape=(n, n),
+        )
+
+    @staticmethod
+    def _find(pairs: I64, i: int, j: int) -> int:
+        if pairs.shape[0] == 0:
+            return -1
+        n = int(max(pairs.max(), i, j)) + 1
+        keys = pairs[:, 0] * n + pairs[:, 1]
+        k = i * n + j
+        pos = int(np.searchsorted(keys, k))
+        return pos if pos < keys.size and keys[pos] == k else -1
+
+    def pair_status(self, i: int, j: int) -> tuple[str, float, tuple[str, ...]]:
+        """``("edge", alpha, ())``, ``("pruned", distance_m, reasons)`` or ``("none", nan, ())``."""
+        a, b = (int(i), int(j)) if i < j else (int(j), int(i))
+        if a == b:
+            raise ValueError(f"pair_status needs two different agents, got {i} twice")
+        k = self._find(self.edges, a, b)
+        if k >= 0:
+            return "edge", float(self.weights[k]), ()
+        k = self._find(self.pruned_pairs, a, b)
+        if k >= 0:
+            return "pruned", float(self.pruned_distance[k]), reason_names(int(self.pruned_reasons[k]))
+        return "none", float("nan"), ()
+
+    def pruned_reason_names(self) -> list[tuple[str, ...]]:
+        """Reason names for every row of :attr:`pruned_pairs`."""
+        return [reason_names(int(r)) for r in self.pruned_reasons]
+
+    def explain(self, i: int, j: int) -> str:
+        """Why agents ``i`` and ``j`` are (not) in the same clique, in one sentence."""
+        for a in (i, j):
+            if not 0 <= a < self.num_agents:
+                raise IndexError(f"agent index {a} outside [0, {self.num_agents})")
+            if not self.valid[a]:
+                return f"agent {a} is not valid at this timestep (clique -1)"
+        same = self.clique_ids[i] == self.clique_ids[j]
+        where = "same clique" if same else "different cliques"
+        status, value, reasons = self.pair_status(i, j)
+        if status == "edge":
+            k = self._find(self.edges, min(i, j), max(i, j))
+            return (f"edge alpha={value:.3g} (closest future distance {self.edge_distance[k]:.2f} m); "
+                    f"{where}" + ("" if same else " (community split)"))
+        if status == "pruned":
+            return f"no edge: pruned by {', '.join(reasons)} (closest future distance {value:.2f} m); {where}"
+        return f"no edge: beyond the distance radius and no lane relation; {where}"
+
+
+def _as_array(name: str, value: ArrayLike, shape: tuple[int, ...], dtype: Any) -> NDArray[Any]:
+    a = np.asarray(value)
+    if a.shape != shape:
+        raise ValueError(f"form_cliques_from_states: '{name}' must have shape {list(shape)}, got {list(a.shape)}")
+    try:
+        return a.astype(dtype, copy=False)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"form_cliques_from_states: '{name}' cannot be converted to {np.dtype(dtype)}: {e}") from e
+
+
+def _validate_snapshot(
+    xy: ArrayLike, heading: ArrayLike, vel: ArrayLike, types: ArrayLike, vmap: VectorMap | None, dt: float,
+    valid: ArrayLike | None,
+) -> tuple[F64, F64, F64, NDArray[np.int8], NDArray[np.bool_], float]:
+    """Check and convert the snapshot arrays; raise naming the field and what was expected."""
+    xy_a = np.asarray(xy)
+    if xy_a.ndim != 2 or xy_a.shape[1] != 2:
+        raise ValueError(f"form_cliques_from_states: 'xy' must have shape [N, 2], got {list(xy_a.shape)}")
+    n = xy_a.shape[0]
+    xy_a = _as_array("xy", xy_a, (n, 2), np.float64)
+    hd = _as_array("heading", heading, (n,), np.float64)
+    vl = _as_array("vel", vel, (n, 2), np.float64)
+    ty_raw = np.asarray(types)
+    if ty_raw.shape != (n,):
+        raise ValueError(f"form_cliques_from_states: 'types' must have shape [{n}], got {list(ty_raw.shape)}")
+    if ty_raw.size and not np.issubdtype(ty_raw.dtype, np.integer):
+        raise ValueError(f"form_cliques_from_states: 'types' must be integer AgentType codes, got {ty_raw.dtype}")
+    known = [int(a) for a in AgentType]
+    if ty_raw.size and not np.isin(ty_raw, known).all():
+        bad = sorted({int(v) for v in ty_raw[~np.isin(ty_raw, known)]})
+        raise ValueError(f"form_cliques_from_states: 'types' has unknown AgentType codes {bad}; known {known}")
+    ty = ty_raw.astype(np.int8)
+    va = np.ones(n, dtype=bool) if valid is None else np.asarray(valid)
+    if va.shape != (n,) or va.dtype != np.bool_:
+        raise ValueError(
+            f"form_cliques_from_states: 'valid' must be a boolean array of shape [{n}], "
+            f"got {va.dtype} {list(va.shape)}"
+        )
+    if not isinstance(dt, (int, float, np.floating)) or not np.isfinite(dt) or dt <= 0:
+        raise ValueError(f"form_cliques_from_states: 'dt' must be a positive number of seconds, got {dt!r}")
+    if vmap is not None and not isinstance(vmap, VectorMap):
+        raise TypeError(f"form_cliques_from_states: 'vmap' must be a VectorMap or None, got {type(vmap).__name__}")
+    for name, arr in (("xy", xy_a), ("heading", hd), ("vel", vl)):
+        fin = np.isfinite(arr)
+        bad_rows = va & ~(fin.all(axis=1) if fin.ndim == 2 else fin)
+        if bad_rows.any():
+            raise ValueError(
+                f"form_cliques_from_states: '{name}' is NaN/inf for {int(bad_rows.sum())} valid agents "
+                f"(first index {int(np.flatnonzero(bad_rows)[0])})"
+            )
+    return xy_a, hd, vl, ty, va, float(dt)
+
+
+class CliqueFormer:
+    """Forms cliques with one :class:`CliqueConfig` (default: the ``"simmf"`` preset)."""
+
+    def __init__(self, config: CliqueConfig | None = None) -> None:
+        if config is not None and not isinstance(config, CliqueConfig):
+            raise TypeError(f"config must be a CliqueConfig or None, got {type(config).__name__}")
+        self.config = config if config is not None else CliqueConfig()
+
+    # ------------------------------------------------------------------ scenes
+    def __call__(self, scene: Scene, t: int) -> CliqueResult:
+        return self.form(scene, t)
+
+    def form(self, scene: Scene, t: int) -> CliqueResult:
+        """Cliques of ``scene`` at timestep ``t`` (``0 <= t < T``)."""
+        if isinstance(t, bool) or not isinstance(t, (int, np.integer)):
+            raise TypeError(f"timestep t must be an integer, got {t!r}")
+        if not 0 <= int(t) < scene.num_timesteps:
+            raise IndexError(f"timestep {t} outside [0, {scene.num_timesteps}) of scene {scene.scene_id!r}")
+        t = int(t)
+        st = scene.states[:, t]
+        return self.from_states(
+            st[:, 0:2], st[:, 2], st[:, 3:5], scene.types, scene.map, scene.dt, valid=scene.valid[:, t], t=t
+        )
+
+    def over_time(self, scene: Scene, timesteps: Iterable[int] | None = None) -> list[CliqueResult]:
+        """One result per timestep (default: every timestep of the scene)."""
+        ts = range(scene.num_timesteps) if timesteps is None else timesteps
+        return [self.form(scene, int(t)) for t in ts]
+
+    # ------------------------------------------------------------------ snapshots
+    def from_states(
+        self,
+        xy: ArrayLike,
+        heading: ArrayLike,
+        vel: ArrayLike,
+        types: ArrayLike,
+        vmap: VectorMap | None,
+        dt: float,
+        valid: ArrayLike | None = None,
+        t: int | None = None,
+    ) -> CliqueResult:
+        """Cliques of a snapshot: ``xy [N, 2]`` (m), ``heading [N]`` (rad), ``vel [N, 2]`` (m/s),
+        AgentType codes ``types [N]``, the map (or None), the step ``dt`` (s) used for propagation,
+        and optionally ``valid [N]`` (agents not valid get clique -1 and need not be finite)."""
+        cfg = self.config
+        timings = dict.fromkeys(STAGES, 0.0)
+        t0 = time.perf_counter()
+        xy_a, hd, vl, ty, va, dt = _validate_snapshot(xy, heading, vel, types, vmap, dt, valid)
+        n = xy_a.shape[0]
+
+        skipped: list[str] = []
+        if vmap is None:
+            skipped += [c for c, on in (("barrier", cfg.barrier_on), ("lanes", cfg.lanes_on)) if on]
+        use_bar = cfg.barrier_on and vmap is not None
+        use_lane = cfg.lanes_on and vmap is not None
+        use_dir = cfg.direction_on
+
+        idx = np.flatnonzero(va)
+        p = xy_a[idx]
+        tcode = ty[idx].astype(np.int64)
+        u = propagation_velocity(hd[idx], vl[idx], tcode)
+        k0 = 0 if cfg.include_current_step else 1
+        k1 = cfg.horizon_steps
+        horizon = cfg.horizon_s(dt)
+        eta = cfg.eta_s(dt)
+        d0m, dm, cm = cfg.d0, cfg.direction_d, cfg.lane_c
+        if not use_lane:
+            cm = np.zeros_like(cm)
+        reach_m = np.maximum(d0m, cm).max(axis=1)
+        radius = reach_m[tcode] if idx.size else np.zeros(0)
+        agent_lane = np.full(n, -1, dtype=np.int64)
+        ctx: LaneContext | None = None
+        timings["prepare"] += time.perf_counter() - t0
+        if use_lane and idx.size > 1:
+            t1 = time.perf_counter()
+            assert vmap is not None
+            ctx = build_lane_context(
+                vmap, p, hd[idx], u, tcode, horizon,
+                max_dist_m=cfg.lane_assign_max_dist_m, max_heading_rad=cfg.lane_assign_max_heading_rad,
+                min_reach_m=cfg.lane_min_reach_m, include_neighbors=cfg.lane_include_neighbors,
+                crosswalk_margin_m=cfg.crosswalk_margin_m,
+            )
+            agent_lane[idx] = ctx.lane
+            timings["lanes"] += time.perf_counter() - t1
+
+        e_i: list[I64] = []
+        e_j: list[I64] = []
+        e_w: list[NDArray[Any]] = []
+        e_d: list[NDArray[Any]] = []
+        p_i: list[I64] = []
+        p_j: list[I64] = []
+        p_r: list[NDArray[Any]] = []
+        p_d: list[NDArray[Any]] = []
+        t1 = time.perf_counter()
+        for ci, cj in candidate_pair_chunks(p, u, radius, dt, k0, k1, cfg.chunk_agents):
+            t2 = time.perf_counter()
+            timings["candidates"] += t2 - t1
+            ti, tj = tcode[ci], tcode[cj]
+            r0 = p[ci] - p[cj]
+            w = u[ci] - u[cj]
+            d, _ = closest_future_distance(r0, w, dt, k0, k1)
+            d0 = d0m[ti, tj]
+            a_dist = distance_term(d, d0, cfg.alpha_cap)
+            c = cm[ti, tj]
+            near_lane = d < c
+            keep = (a_dist > 0) | near_lane
+            ci, cj, ti, tj, r0, w, d = ci[keep], cj[keep], ti[keep], tj[keep], r0[keep], w[keep], d[keep]
+            a_dist, c = a_dist[keep], c[keep]
+            t3 = time.perf_counter()
+            timings["distance"] += t3 - t2
+            m = ci.size
+            if ctx is not None:
+                interact, gated = lane_relation(ctx, ci, cj)
+                a_lane = np.where(interact, cfg.lane_weight * distance_term(d, c, cfg.alpha_cap), 0.0)
+                g_lane = ~gated | interact
+            else:
+                a_lane = np.zeros(m)
+                g_lane = np.ones(m, dtype=bool)
+            # only pairs with a positive term go on (direction and barrier can only remove)
+            had = (a_dist > 0) | (a_lane > 0)
+            if not had.all():
+                ci, cj, ti, tj, r0, w, d = ci[had], cj[had], ti[had], tj[had], r0[had], w[had], d[had]
+                a_dist, a_lane, g_lane = a_dist[had], a_lane[had], g_lane[had]
+                m = ci.size
+            t4 = time.perf_counter()
+            timings["lanes"] += t4 - t3
+            if use_dir:
+                g_dir, _ = direction_relevant(r0, w, eta, dm[ti, tj])
+                g_apart = g_dir | ~receding(r0, w, cfg.receding_speed_mps)
+            else:
+                g_dir = np.ones(m, dtype=bool)
+                g_apart = g_dir
+            t5 = time.perf_counter()
+            timings["direction"] += t5 - t4
+            g_bar = np.ones(m, dtype=bool)
+            if use_bar:  # the barrier gates the distance term only (see combine)
+                sel = np.flatnonzero(a_dist > 0)
+                g_bar[sel] = ~blocked_by_barrier(vmap, p[ci[sel]], p[cj[sel]], cfg.barrier_kinds)
+            t6 = time.perf_counter()
+            timings["barrier"] += t6 - t5
+            alpha, edge, reasons = combine_alpha(a_dist, a_lane, g_dir, g_apart, g_bar, g_lane, cfg.edge_threshold)
+            gi, gj = idx[ci], idx[cj]
+            e_i.append(gi[edge])
+            e_j.append(gj[edge])
+            e_w.append(alpha[edge])
+            e_d.append(d[edge])
+            pr = reasons > 0
+            p_i.append(gi[pr])
+            p_j.append(gj[pr])
+            p_r.append(reasons[pr])
+            p_d.append(d[pr])
+            t1 = time.perf_counter()
+            timings["combine"] += t1 - t6
+        timings["candidates"] += time.perf_counter() - t1
+
+        t7 = time.perf_counter()
+        edges, (weights, edist) = _gather(e_i, e_j, [e_w, e_d], [np.float64, np.float64])
+        pruned, (prs, pdist) = _gather(p_i, p_j, [p_r, p_d], [np.uint8, np.float64])
+        adj = sp.csr_matrix(
+            (np.concatenate([weights, weights]),
+             (np.concatenate([edges[:, 0], edges[:, 1]]), np.concatenate([edges[:, 1], edges[:, 0]]))),
+            shape=(n, n),
+        )
+        labels = partition(adj, va, cfg.max_clique_size, cfg.louvain_resolution, cfg.seed, cfg.split_method,
+                           cfg.merge_small_cliques, cfg.louvain_max_level)
+        timings["partition"] += time.perf_counter() - t7
+        return CliqueResult(
+            clique_ids=labels,
+            edges=edges,
+            weights=weights,
+            edge_distance=edist,
+            pruned_pairs=pruned,
+            pruned_reasons=prs.astype(np.uint8),
+            pruned_distance=pdist,
+            valid=va.copy(),
+            xy=xy_a.copy(),
+            types=ty,
+            agent_lane=agent_lane,
+            config=cfg,
+            t=t,
+            skipped=tuple(skipped),
+            timings=timings,
+        )
+
+
+def _gather(ii: list[I64], jj: list[I64], cols: list[list[NDArray[Any]]],
+            dtypes: list[Any]) -> tuple[I64, list[NDArray[Any]]]:
+    """Concatenate per-block pair lists, sorted by ``(i, j)``: ``(pairs [K, 2], columns [K] each)``."""
+    i = np.concatenate(ii) if ii else np.zeros(0, np.int64)
+    j = np.concatenate(jj) if jj else np.zeros(0, np.int64)
+    order = np.lexsort((j, i))
+    out = [(np.concatenate(c) if c else np.zeros(0))[order].astype(dt) for c, dt in zip(cols, dtypes, strict=True)]
+    return np.stack([i[order], j[order]], axis=1).astype(np.int64).reshape(-1, 2), out
+
+
+def _former(config: CliqueConfig | None) -> CliqueFormer:
+    return CliqueFormer(config)
+
+
+def form_cliques(scene: Scene, t: int, config: CliqueConfig | None = None) -> CliqueResult:
+    """Cliques of ``scene`` at timestep ``t`` (see :class:`CliqueFormer`)."""
+    return _former(config).form(scene, t)
+
+
+def form_cliques_over_time(
+    scene: Scene, timesteps: Iterable[int] | None = None, config: CliqueConfig | None = None
+) -> list[CliqueResult]:
+    """One :class:`CliqueResult` per timestep of ``timesteps`` (default: all)."""
+    return _former(config).over_time(scene, timesteps)
+
+
+def form_cliques_from_states(
+    xy: ArrayLike,
+    heading: ArrayLike,
+    vel: ArrayLike,
+    types: ArrayLike,
+    vmap: VectorMap | None,
+    dt: float,
+    config: CliqueConfig | None = None,
+    valid: ArrayLike | None = None,
+) -> CliqueResult:
+    """Cliques of one snapshot (for the online predictor); see :meth:`CliqueFormer.from_states`."""
+    return _former(config).from_states(xy, heading, vel, types, vmap, dt, valid=valid)
