@@ -7,8 +7,12 @@ from pathlib import Path
 
 import matplotlib
 import pytest
+import torch
 
 matplotlib.use("Agg")
+# Tiny test models run faster single-threaded; with several threads on a loaded 2-core machine the
+# spin-waiting made them 10-50x slower.
+torch.set_num_threads(1)
 
 SHARED_DATA = Path(os.environ.get("SIMMF_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 

@@ -7,6 +7,7 @@ Errors that users cause (bad paths, corrupted caches, invalid configs) are print
 from __future__ import annotations
 
 import functools
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -29,7 +30,9 @@ def user_errors(fn: F) -> F:
 
         try:
             return fn(*args, **kwargs)
-        except (CacheError, ValueError, KeyError, FileNotFoundError, IndexError) as e:
+        except (CacheError, ValueError, KeyError, FileNotFoundError, IndexError, RuntimeError) as e:
+            if os.environ.get("SIMMF_DEBUG"):
+                raise
             msg = e.args[0] if isinstance(e, KeyError) and e.args else e
             typer.echo(f"simmf: error: {msg}", err=True)
             raise typer.Exit(code=2) from None
@@ -81,6 +84,248 @@ def show(
     sc = resolve_scene(scene, split, index)
     plot_scene(sc, t=t, out=out, history_steps=history)
     typer.echo(f"wrote {out}")
+
+
+@app.command()
+@user_errors
+def cliques(
+    scene: Annotated[str, typer.Argument(help="scene .npz file, dataset directory, or synthetic:<layout>:<seed>")],
+    out: Annotated[Path, typer.Option(help="output picture (.png or .svg)")] = Path("cliques.png"),
+    t: Annotated[int | None, typer.Option(help="timestep (default: middle)")] = None,
+    preset: Annotated[str, typer.Option(help="simmf | scept (w/o S) | wo_B | wo_O | wo_D")] = "simmf",
+    no_direction: Annotated[bool, typer.Option("--no-direction", help="ablate the direction criterion")] = False,
+    no_barrier: Annotated[bool, typer.Option("--no-barrier", help="ablate the barrier criterion")] = False,
+    no_lanes: Annotated[bool, typer.Option("--no-lanes", help="ablate the overlapping-lanes criterion")] = False,
+    max_clique_size: Annotated[int | None, typer.Option(help="split cliques above this size")] = None,
+    split: Annotated[str | None, typer.Option(help="split, when SCENE is a dataset directory")] = None,
+    index: Annotated[str, typer.Option(help="scene index or id, when SCENE is a dataset directory")] = "0",
+) -> None:
+    """Form semantic cliques at one timestep and draw them: kept edges by weight, pruned edges dashed with
+    the reason, barriers and lanes."""
+    from simmf.cliques import CliqueConfig, form_cliques
+    from simmf.sources.resolve import resolve_scene
+    from simmf.viz.cliques import plot_cliques
+
+    sc = resolve_scene(scene, split, index)
+    overrides: dict[str, Any] = {}
+    if no_direction:
+        overrides["use_direction"] = False
+    if no_barrier:
+        overrides["use_barrier"] = False
+    if no_lanes:
+        overrides["use_lanes"] = False
+    if max_clique_size is not None:
+        overrides["max_clique_size"] = max_clique_size
+    cfg = CliqueConfig.preset(preset, **overrides)
+    tt = sc.num_timesteps // 2 if t is None else t
+    res = form_cliques(sc, tt, cfg)
+    plot_cliques(sc, res, out=out)
+    sizes = res.clique_sizes()
+    n_agents = int((res.clique_ids >= 0).sum())
+    typer.echo(f"{n_agents} agents in {res.num_cliques} cliques (largest {int(sizes.max(initial=0))}), "
+               f"{len(res.edges)} edges, {len(res.pruned_pairs)} pruned pairs; wrote {out}")
+
+
+@app.command()
+@user_errors
+def preprocess(
+    dataset: Annotated[str, typer.Option(help="nuscenes | scenarionet | argoverse2 | interaction | eth_ucy")],
+    root: Annotated[Path, typer.Option(help="dataset root directory")],
+    out: Annotated[Path, typer.Option(help="output cache (dataset directory)")],
+    split: Annotated[str | None, typer.Option(help="only this split")] = None,
+    workers: Annotated[int, typer.Option(help="worker processes")] = 1,
+    shard: Annotated[str | None, typer.Option(help="i/n: process shard i of n (cluster job arrays)")] = None,
+    on_error: Annotated[str, typer.Option(help="raise | skip (a later run retries skipped scenes)")] = "raise",
+    opt: Annotated[list[str] | None, typer.Option(help="adapter option key=value (repeatable)")] = None,
+) -> None:
+    """Convert a dataset into simmf's scene cache (resumable, sharded, with a summary)."""
+    import json
+
+    import yaml
+
+    from simmf.sources.preprocess import parse_shard
+    from simmf.sources.preprocess import preprocess as run
+
+    options = {}
+    for o in opt or []:
+        if "=" not in o:
+            raise ValueError(f"--opt {o!r}: expected key=value")
+        k, v = o.split("=", 1)
+        options[k] = yaml.safe_load(v)
+    summary = run(dataset, root, out, split=split, workers=workers, shard=parse_shard(shard) if shard else None,
+                  on_error=on_error, **options)
+    typer.echo(json.dumps(summary, indent=1, default=str))
+
+
+@app.command("merge-shards")
+@user_errors
+def merge_shards(out: Annotated[Path, typer.Argument(help="cache directory that holds shards/")]) -> None:
+    """Merge the shards written by `simmf preprocess --shard i/n` into one dataset directory."""
+    from simmf.sources.preprocess import merge_shards as run
+
+    typer.echo(str(run(out)))
+
+
+@app.command()
+@user_errors
+def train(
+    config: Annotated[str, typer.Option(help="train preset name (configs/train) or YAML path")] = "synthetic",
+    data: Annotated[Path | None, typer.Option(help="dataset directory (overrides data.root)")] = None,
+    out: Annotated[Path | None, typer.Option(help="output directory (overrides out_dir)")] = None,
+    devices: Annotated[int | None, typer.Option(help="number of devices / processes")] = None,
+    strategy: Annotated[str | None, typer.Option(help="auto | ddp | ddp_spawn ...")] = None,
+    accelerator: Annotated[str | None, typer.Option(help="cpu | gpu | auto")] = None,
+    num_nodes: Annotated[int | None, typer.Option(help="nodes for multi-node DDP")] = None,
+    overrides: Annotated[list[str] | None, typer.Argument(help="overrides, e.g. trainer.max_epochs=3")] = None,
+) -> None:
+    """Train a model from a YAML config (preset + overrides); resumes from the last checkpoint."""
+    from simmf.training.config import load_train_config
+    from simmf.training.train import train as run
+
+    ov = list(overrides or [])
+    for key, val in (("data.root", data), ("out_dir", out), ("trainer.devices", devices),
+                     ("trainer.strategy", strategy), ("trainer.accelerator", accelerator),
+                     ("trainer.num_nodes", num_nodes)):
+        if val is not None:
+            ov.append(f"{key}={val}")
+    cfg = load_train_config(config, ov)
+    res = run(cfg)
+    typer.echo(f"trained {cfg.name}: {res.epochs} epochs, {res.steps} steps, {res.wall_time_s:.0f} s; "
+               f"last checkpoint {res.last_checkpoint}" + (f", best {res.best_checkpoint}" if res.best_checkpoint
+                                                           else ""))
+
+
+@app.command()
+@user_errors
+def evaluate(
+    checkpoint: Annotated[list[Path], typer.Option(help="model checkpoint (repeatable)")],
+    data: Annotated[Path, typer.Option(help="dataset directory")],
+    out: Annotated[Path, typer.Option(help="report directory")],
+    split: Annotated[str, typer.Option(help="split to evaluate")] = "test",
+    stride: Annotated[int, typer.Option(help="timesteps between samples")] = 4,
+    max_samples: Annotated[int | None, typer.Option(help="cap on samples")] = None,
+    modes: Annotated[int, typer.Option(help="modes per clique (N)")] = 10,
+    baselines: Annotated[str, typer.Option(help="comma list of kinematic baselines (cv, ctrv) or ''")] = "cv,ctrv",
+    pictures: Annotated[int, typer.Option(help="scene pictures to draw")] = 3,
+) -> None:
+    """Evaluate checkpoints and baselines: report.md + metrics.json + plots + scene pictures."""
+    from simmf.cliques.config import CliqueConfig
+    from simmf.evaluation.evaluator import evaluate as run
+    from simmf.evaluation.forecasters import Forecaster, KinematicForecaster, ModelForecaster
+    from simmf.evaluation.report import write_report
+    from simmf.sources.dataset_dir import DatasetDir
+    from simmf.training.checkpoint import load_checkpoint
+
+    ds = DatasetDir(data)
+    fcs: list[Forecaster] = []
+    hist = horizon = None
+    for c in checkpoint:
+        model, meta = load_checkpoint(c)
+        tc = meta["train_config"]
+        cc = CliqueConfig.preset(tc.get("cliques", "simmf"), **tc.get("clique_overrides", {}))
+        name = str(tc.get("name", c.stem))
+        if any(f.name == name for f in fcs):
+            name = f"{name}_{len(fcs)}"
+        fcs.append(ModelForecaster(model, cc, modes, name=name))
+        hist, horizon = model.config.time.history_frames, model.config.time.horizon_steps
+    if hist is None or horizon is None:
+        raise ValueError("give at least one --checkpoint")
+    for b in [x for x in baselines.split(",") if x.strip()]:
+        fcs.append(KinematicForecaster(b.strip(), horizon, hist))
+    ev = run(fcs, ds, split, hist, horizon, stride, max_samples, keep_samples=pictures)
+    path = write_report(ev, out, ds)
+    typer.echo(f"wrote {path}")
+
+
+@app.command()
+@user_errors
+def ablate(
+    data: Annotated[Path, typer.Option(help="dataset directory")],
+    out: Annotated[Path, typer.Option(help="output directory")],
+    config: Annotated[str, typer.Option(help="train preset used for every variant")] = "synthetic",
+    variants: Annotated[str, typer.Option(help="comma list")] = "simmf,wo_S,wo_T,wo_A,wo_B,wo_O,wo_D,scept",
+    split: Annotated[str, typer.Option(help="evaluation split")] = "test",
+    stride: Annotated[int, typer.Option(help="timesteps between evaluation samples")] = 4,
+    max_samples: Annotated[int | None, typer.Option(help="cap on evaluation samples")] = None,
+    overrides: Annotated[list[str] | None, typer.Argument(help="train config overrides key=value")] = None,
+) -> None:
+    """Train and evaluate the paper's ablation variants on the same data and seeds (Tables 2-4, Fig. 3)."""
+    from simmf.evaluation.ablation import run_ablation, summary_line
+
+    names = [v.strip() for v in variants.split(",") if v.strip()]
+    ev = run_ablation(data, out, names, config, list(overrides or []), split, stride, max_samples)
+    for n in ev["results"]:
+        typer.echo(summary_line(ev, n))
+    typer.echo(f"wrote {out / 'report.md'}")
+
+
+@app.command()
+@user_errors
+def benchmark(
+    name: Annotated[str, typer.Argument(help="eth-ucy")],
+    root: Annotated[Path, typer.Option(help="dataset root (e.g. ../shared/data/eth-ucy)")],
+    out: Annotated[Path, typer.Option(help="output directory")] = Path("runs/benchmark"),
+    scenes: Annotated[str, typer.Option(help="comma list of leave-one-out test scenes")] = "eth,hotel,univ,zara1,zara2",
+    variants: Annotated[str, typer.Option(help="comma list of model variants")] = "simmf,scept",
+    overrides: Annotated[list[str] | None, typer.Argument(help="train config overrides key=value")] = None,
+) -> None:
+    """Results on real data next to published numbers (trains, evaluates, writes markdown + JSON + plots)."""
+    if name.replace("_", "-") != "eth-ucy":
+        raise ValueError(f"unknown benchmark {name!r}; available: eth-ucy")
+    from simmf.evaluation.benchmarks import run_eth_ucy
+
+    res = run_eth_ucy(root, out / "eth_ucy", [s.strip() for s in scenes.split(",") if s.strip()],
+                      [v.strip() for v in variants.split(",") if v.strip()], list(overrides or []))
+    typer.echo(res["markdown"])
+
+
+@app.command()
+@user_errors
+def demo(
+    out: Annotated[Path, typer.Option(help="output directory")] = Path("runs/demo"),
+    scenes: Annotated[int, typer.Option(help="synthetic scenes to generate")] = 240,
+    seed: Annotated[int, typer.Option(help="random seed")] = 0,
+    config: Annotated[str, typer.Option(help="train preset")] = "demo",
+    overrides: Annotated[list[str] | None, typer.Argument(help="train config overrides key=value")] = None,
+) -> None:
+    """The main job on the embedded synthetic world: generate, train simmf and scept, evaluate both and
+    the kinematic baselines, write the report with pictures."""
+    from simmf.demo import run_demo
+
+    report = run_demo(out, scenes, seed, config, list(overrides or []))
+    typer.echo(report)
+
+
+@app.command()
+@user_errors
+def predict(
+    scene: Annotated[str, typer.Argument(help="scene .npz file, dataset directory, or synthetic:<layout>:<seed>")],
+    checkpoint: Annotated[Path | None, typer.Option(help="checkpoint (default: the bundled model)")] = None,
+    t: Annotated[int | None, typer.Option(help="current timestep (default: middle of the scene)")] = None,
+    modes: Annotated[int, typer.Option(help="modes per clique")] = 5,
+    out: Annotated[Path, typer.Option(help="picture of the predictions")] = Path("prediction.png"),
+    json_out: Annotated[Path | None, typer.Option("--json", help="also write the predictions as JSON")] = None,
+) -> None:
+    """Predict one scene snapshot with a trained model and draw it."""
+    import json
+
+    from simmf.predictor import Predictor
+    from simmf.sources.resolve import resolve_scene
+    from simmf.viz.predictions import plot_predictions
+
+    sc = resolve_scene(scene)
+    p = Predictor.from_checkpoint(checkpoint, modes) if checkpoint else Predictor.pretrained(modes)
+    tt = sc.num_timesteps // 2 if t is None else t
+    res = p.predict(sc, tt)
+    plot_predictions(sc, tt, {"simmf": (res.agent_index, res.trajectories, res.probabilities)}, p.horizon_steps, out)
+    if json_out is not None:
+        json_out.write_text(json.dumps({
+            "scene_id": res.scene_id, "t": res.t, "dt": res.dt,
+            "agents": [{"id": a, "clique": int(c), "probabilities": pr.tolist(), "trajectories": tr.tolist()}
+                       for a, c, pr, tr in zip(res.agent_ids, res.clique_ids, res.probabilities, res.trajectories,
+                                               strict=True)]}))
+    ms = {k: round(1000 * v, 1) for k, v in res.timings.items()}
+    typer.echo(f"predicted {len(res.agent_ids)} agents x {modes} modes at t={tt} ({ms} ms); wrote {out}")
 
 
 def main() -> None:

@@ -1,0 +1,116 @@
+"""The paper's comparisons on one dataset, same data and seeds for every variant: train each
+configuration, evaluate all of them next to the kinematic baselines, write the tables.
+
+Variants (model preset, clique preset):
+
+========= ============ =============  =============================================
+name      model        cliques        what is removed
+========= ============ =============  =============================================
+simmf     simmf        simmf          nothing
+wo_S      simmf        scept          semantic cliques (distance only, as ScePT)
+wo_T      wo_T         simmf          time-dependent latents (one latent per horizon)
+wo_A      wo_A         simmf          multi-head attention global encoding
+wo_B      simmf        wo_B           barrier criterion
+wo_O      simmf        wo_O           overlapping-lanes criterion
+wo_D      simmf        wo_D           direction criterion
+scept     scept        scept          all of S, T, A (the ScePT baseline, same code)
+========= ============ =============  =============================================
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from simmf.cliques.config import CliqueConfig
+from simmf.evaluation.evaluator import evaluate
+from simmf.evaluation.forecasters import Forecaster, KinematicForecaster, ModelForecaster
+from simmf.evaluation.report import fmt, markdown_table, write_json, write_report
+from simmf.sources.dataset_dir import DatasetDir
+from simmf.training.checkpoint import load_checkpoint
+from simmf.training.config import load_train_config
+from simmf.training.train import train
+
+VARIANTS: dict[str, tuple[str, str]] = {
+    "simmf": ("simmf", "simmf"),
+    "wo_S": ("simmf", "scept"),
+    "wo_T": ("wo_T", "simmf"),
+    "wo_A": ("wo_A", "simmf"),
+    "wo_B": ("simmf", "wo_B"),
+    "wo_O": ("simmf", "wo_O"),
+    "wo_D": ("simmf", "wo_D"),
+    "scept": ("scept", "scept"),
+}
+
+
+def ablation_tables(evaluation: dict[str, Any]) -> str:
+    """The paper's Table 4 (FDE at 0.5/1.5/2.5/3.5 s, one column per variant) and Table 2 (FDE@1-4 s)."""
+    res = evaluation["results"]
+    names = list(res)
+    out = []
+    for title, hz in (("Table 4 analogue: FDE (m, best of 3) by variant", ("0.5s", "1.5s", "2.5s", "3.5s")),
+                      ("Table 2 analogue: FDE (m, best of 3)", ("1s", "2s", "3s", "4s"))):
+        have = [h for h in hz if f"fde3@{h}" in res[names[0]]]
+        if not have:
+            continue
+        rows = [[f"@{h}"] + [res[n][f"fde3@{h}"] for n in names] for h in have]
+        out.append(f"**{title}**\n\n" + markdown_table(rows, ["horizon", *names]))
+    rows = [[n, 100 * res[n]["collision_rate"], 100 * res[n]["collision_rate_weighted"]] for n in names]
+    out.append("**Fig. 3 analogue: collision rate** (% of scored agents overlapping another predicted agent in the "
+               "same mode; top-1 world / probability-weighted)\n\n" + markdown_table(rows, ["forecaster", "top-1 %",
+                                                                                            "weighted %"]))
+    return "\n\n".join(out)
+
+
+def run_ablation(data_root: str | Path, out_dir: str | Path, variants: Sequence[str] = tuple(VARIANTS),
+                 train_preset: str = "synthetic", overrides: Sequence[str] = (), eval_split: str = "test",
+                 eval_stride: int = 4, max_eval_samples: int | None = None, num_modes: int = 10,
+                 baselines: Sequence[str] = ("cv", "ctrv"), progress: bool = True, pictures: int = 3,
+                 title: str = "simmf ablation") -> dict[str, Any]:
+    """Train every variant in ``variants`` then evaluate all on ``eval_split``; writes ``out_dir/report.md``,
+    ``metrics.json``, plots and per-variant training directories. Returns the evaluation dict."""
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        raise ValueError(f"unknown ablation variant(s) {unknown}; known {list(VARIANTS)}")
+    out = Path(out_dir)
+    ds = DatasetDir(data_root)
+    forecasters: list[Forecaster] = []
+    training: dict[str, Any] = {}
+    hist = horizon = None
+    for v in variants:
+        model_preset, clique_preset = VARIANTS[v]
+        cfg = load_train_config(train_preset, [*overrides, f"model={model_preset}", f"cliques={clique_preset}",
+                                               f"name={v}", f"out_dir={out / 'train' / v}",
+                                               f"data.root={data_root}"])
+        t0 = time.perf_counter()
+        res = train(cfg)
+        ckpt = res.best_checkpoint or res.last_checkpoint
+        model, _ = load_checkpoint(ckpt)
+        training[v] = {"epochs": res.epochs, "steps": res.steps, "wall_time_s": time.perf_counter() - t0,
+                       "train_samples": res.train_samples, "checkpoint": str(ckpt),
+                       "parameters": sum(p.numel() for p in model.parameters())}
+        hist, horizon = model.config.time.history_frames, model.config.time.horizon_steps
+        cc = CliqueConfig.preset(clique_preset, **cfg.clique_overrides)
+        forecasters.append(ModelForecaster(model, cc, num_modes, name=v))
+    if hist is None or horizon is None:
+        raise ValueError("no variant to evaluate")
+    for b in baselines:
+        forecasters.append(KinematicForecaster(b, horizon, hist))
+    ev = evaluate(forecasters, ds, eval_split, hist, horizon, eval_stride, max_eval_samples, progress=progress,
+                  keep_samples=pictures)
+    ev["training"] = training
+    rows = [[v, t["epochs"], t["steps"], t["train_samples"], t["parameters"], t["wall_time_s"]]
+            for v, t in training.items()]
+    train_md = "**Training** (same data, seed and schedule for every variant)\n\n" + markdown_table(
+        rows, ["variant", "epochs", "steps", "train samples", "parameters", "wall time (s)"])
+    write_report(ev, out, ds, title=title, extra_md=ablation_tables(ev) + "\n\n" + train_md)
+    write_json(out / "metrics.json", {k: v for k, v in ev.items() if k != "examples"})
+    return ev
+
+
+def summary_line(ev: dict[str, Any], name: str) -> str:
+    r = ev["results"][name]
+    return (f"{name}: minADE_5 {fmt(r['min_ade_5'])} m, minFDE_5 {fmt(r['min_fde_5'])} m, FDE@4s(best of 3) "
+            f"{fmt(r.get('fde3@4s', float('nan')))} m, collisions {fmt(100 * r['collision_rate'], 1)} %")

@@ -1,0 +1,534 @@
+"""Typed model configuration: :class:`ModelConfig` (nested dataclasses), validation, YAML presets.
+
+A configuration is data: YAML -> :func:`load_model_config` -> a frozen, validated
+:class:`ModelConfig`. Modules receive plain arguments taken from it.
+
+Presets live in ``configs/model/<name>.yaml`` at the repository root (``simmf``, ``wo_T``, ``wo_A``,
+``scept``). A preset may name a ``base:`` preset whose values it overrides. The same presets are
+also built into this module (:data:`BUILTIN_PRESETS`) so that an installed package without the
+repository's ``configs/`` folder still loads them; a test holds the two equal.
+
+Switches (one model class, four configurations):
+
+=========== ================= ============================ ==========================================
+preset      attention (A)     temporal latents (T)         notes
+=========== ================= ============================ ==========================================
+``simmf``   on                on (one latent per second)   the full model
+``wo_T``    on                off (one latent per horizon)
+``wo_A``    off               on
+``scept``   off               off                          maps for vehicles only, like ScePT
+=========== ================= ============================ ==========================================
+
+Overrides are a nested dict (``{"latent": {"num_categories": 3}}``) or dotted keys
+(``{"latent.num_categories": 3}``); an unknown key raises :class:`ConfigError` naming it.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from simmf.scene.types import AgentType
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A model configuration is invalid; the message names the field (dotted path) and the expectation."""
+
+
+# --------------------------------------------------------------------------------------------- sections
+@dataclasses.dataclass(frozen=True)
+class TimeConfig:
+    """Protocol time base: ``dt`` (s) between frames, ``history_frames`` observed frames including the
+    current one (8 -> 3.5 s at 2 Hz), ``horizon_steps`` predicted steps (8 -> 4 s at 2 Hz)."""
+
+    dt: float = 0.5
+    history_frames: int = 8
+    horizon_steps: int = 8
+
+
+@dataclasses.dataclass(frozen=True)
+class RasterSpec:
+    """One agent type's local raster: ``size_px`` x ``size_px`` pixels of ``resolution_m`` metres,
+    the agent ``behind_m`` metres in front of the patch's back edge, centred laterally."""
+
+    size_px: int = 64
+    resolution_m: float = 0.5
+    behind_m: float = 8.0
+
+
+def _default_rasters() -> dict[str, RasterSpec]:
+    return {
+        "VEHICLE": RasterSpec(64, 0.5, 8.0),
+        "PEDESTRIAN": RasterSpec(64, 0.25, 4.0),
+        "CYCLIST": RasterSpec(64, 0.5, 8.0),
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class MapConfig:
+    """Local semantic rasters: which agent types get one, per-type raster geometry, drawing widths.
+
+    ``channels`` are drawn in this order (see :mod:`simmf.maps.raster`); ``lane_half_width_m`` is
+    used for lanes without boundary polylines; ``line_width_m`` is the drawn width of dividers.
+    """
+
+    enabled: bool = True
+    types: tuple[str, ...] = ("VEHICLE", "PEDESTRIAN", "CYCLIST")
+    rasters: dict[str, RasterSpec] = dataclasses.field(default_factory=_default_rasters)
+    channels: tuple[str, ...] = ("drivable", "road_divider", "lane_divider", "crosswalk", "walkway")
+    lane_half_width_m: float = 1.75
+    line_width_m: float = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class EncoderConfig:
+    """Local encoders: node-history LSTM width, edge-history LSTM width (one LSTM per ordered type
+    pair), map CNN conv widths and output width, posterior future encoder width, dropout."""
+
+    node_hidden: int = 32
+    edge_hidden: int = 32
+    map_hidden: int = 32
+    map_conv_channels: tuple[int, ...] = (16, 32, 32)
+    future_hidden: int = 32
+    dropout: float = 0.1
+    position_scale_m: float = 10.0
+    velocity_scale_mps: float = 5.0
+
+
+@dataclasses.dataclass(frozen=True)
+class AttentionConfig:
+    """Global multi-head attention (A): one head per local feature (map, node, edge); an agent attends
+    to every other agent of its scene within ``radius_m`` at the current time."""
+
+    enabled: bool = True
+    radius_m: float = 30.0
+    hidden: int = 32
+    relative_values: bool = True
+
+
+@dataclasses.dataclass(frozen=True)
+class LatentConfig:
+    """Discrete joint latents (T).
+
+    ``temporal``: one categorical latent per agent per ``step_s`` seconds of the horizon (otherwise
+    one for the whole horizon). Each latent step's joint over a clique is a factor graph (node +
+    ordered-pair potentials). Cliques with ``num_categories ** n <= max_enumeration`` are enumerated
+    exactly; larger ones use Gibbs sampling (``gibbs_chains`` parallel chains, ``gibbs_sweeps``
+    sweeps each). Mode selection keeps sequences at Hamming distance ``>= min_hamming``.
+    Training decodes ``train_modes`` posterior-ranked + ``train_random_modes`` random hypotheses.
+    """
+
+    num_categories: int = 4
+    temporal: bool = True
+    step_s: float = 1.0
+    potential_hidden: tuple[int, ...] = (64,)
+    max_enumeration: int = 256
+    gibbs_chains: int = 64
+    gibbs_sweeps: int = 8
+    min_hamming: int = 2
+    beam_width: int = 0
+    train_modes: int = 8
+    train_random_modes: int = 2
+
+
+def _default_limits() -> dict[str, tuple[float, float]]:
+    return {"VEHICLE": (5.0, 1.0), "PEDESTRIAN": (5.0, 5.0), "CYCLIST": (3.0, 1.5)}
+
+
+def _default_dynamics() -> dict[str, str]:
+    return {"VEHICLE": "unicycle", "PEDESTRIAN": "double_integrator", "CYCLIST": "unicycle"}
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyConfig:
+    """Closed-loop policy: GRU width, interaction-attention width, action MLP hidden widths, per-type
+    control bounds and dynamics. Unicycle bounds are ``(|a| m/s^2, |yaw rate| rad/s)``; double-integrator
+    bounds are ``(|a_x|, |a_y|)`` m/s^2 in the agent frame."""
+
+    hidden: int = 64
+    interaction_hidden: int = 32
+    mlp_hidden: tuple[int, ...] = (64,)
+    control_limits: dict[str, tuple[float, float]] = dataclasses.field(default_factory=_default_limits)
+    dynamics: dict[str, str] = dataclasses.field(default_factory=_default_dynamics)
+
+
+@dataclasses.dataclass(frozen=True)
+class ScheduleConfig:
+    """A weight as a function of the training step.
+
+    ``constant``: ``end``. ``sigmoid``: ``start + (end - start) * sigmoid((step - center) / width)``.
+    ``linear``: ``start`` -> ``end`` between steps ``center - width`` and ``center + width``.
+    ``exponential``: ``end - (end - start) * rate ** step``.
+    """
+
+    kind: str = "constant"
+    start: float = 0.0
+    end: float = 1.0
+    center: float = 0.0
+    width: float = 1.0
+    rate: float = 0.999
+
+    def value(self, step: int) -> float:
+        if self.kind == "constant":
+            return self.end
+        if self.kind == "sigmoid":
+            x = (step - self.center) / self.width
+            s = 1.0 / (1.0 + math.exp(-max(min(x, 60.0), -60.0)))
+            return self.start + (self.end - self.start) * s
+        if self.kind == "linear":
+            lo, hi = self.center - self.width, self.center + self.width
+            f = 0.0 if step <= lo else 1.0 if step >= hi else (step - lo) / (hi - lo)
+            return self.start + (self.end - self.start) * f
+        if self.kind == "exponential":
+            return self.end - (self.end - self.start) * self.rate ** max(step, 0)
+        raise ConfigError(f"schedule kind {self.kind!r} unknown")
+
+
+@dataclasses.dataclass(frozen=True)
+class LossConfig:
+    """Loss weights: trajectory matching (mean displacement, m), heading error (rad, vehicles),
+    KL(q || p) and the collision penalty, the latter two as schedules of the training step.
+    ``collision_alpha`` (1/m) is the sigmoid slope of the penalty on signed distance."""
+
+    trajectory_weight: float = 1.0
+    heading_weight: float = 0.0
+    kl: ScheduleConfig = dataclasses.field(
+        default_factory=lambda: ScheduleConfig("sigmoid", start=0.05, end=1.0, center=500.0, width=150.0)
+    )
+    collision: ScheduleConfig = dataclasses.field(
+        default_factory=lambda: ScheduleConfig("sigmoid", start=0.0, end=0.5, center=1000.0, width=300.0)
+    )
+    collision_alpha: float = 5.0
+    collision_margin_m: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    """The whole model configuration (see the module docstring)."""
+
+    name: str = "simmf"
+    agent_types: tuple[str, ...] = ("VEHICLE", "PEDESTRIAN", "CYCLIST")
+    time: TimeConfig = dataclasses.field(default_factory=TimeConfig)
+    map: MapConfig = dataclasses.field(default_factory=MapConfig)
+    encoder: EncoderConfig = dataclasses.field(default_factory=EncoderConfig)
+    attention: AttentionConfig = dataclasses.field(default_factory=AttentionConfig)
+    latent: LatentConfig = dataclasses.field(default_factory=LatentConfig)
+    policy: PolicyConfig = dataclasses.field(default_factory=PolicyConfig)
+    loss: LossConfig = dataclasses.field(default_factory=LossConfig)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    # ------------------------------------------------------------------ derived quantities
+    @property
+    def type_codes(self) -> tuple[int, ...]:
+        """``AgentType`` codes of :attr:`agent_types`, in order."""
+        return tuple(int(AgentType.parse(t)) for t in self.agent_types)
+
+    @property
+    def steps_per_latent(self) -> int:
+        """Policy steps covered by one latent step (the whole horizon when not temporal)."""
+        if not self.latent.temporal:
+            return self.time.horizon_steps
+        return max(1, min(self.time.horizon_steps, round(self.latent.step_s / self.time.dt)))
+
+    @property
+    def num_latent_steps(self) -> int:
+        """``S``: latent steps over the horizon (the last one may cover fewer policy steps)."""
+        return -(-self.time.horizon_steps // self.steps_per_latent)
+
+    @property
+    def raster_size(self) -> int:
+        """Common raster side (px) of every type."""
+        return next(iter(self.map.rasters.values())).size_px
+
+    def to_dict(self) -> dict[str, Any]:
+        return _to_plain(self)
+
+    def replace(self, overrides: Mapping[str, Any]) -> ModelConfig:
+        """A copy with ``overrides`` (nested or dotted keys) applied and validated."""
+        data = self.to_dict()
+        _merge(data, _expand_dotted(overrides), "")
+        return from_dict(data)
+
+
+# --------------------------------------------------------------------------------------------- validation
+def _require(cond: bool, field: str, msg: str) -> None:
+    if not cond:
+        raise ConfigError(f"model config field '{field}': {msg}")
+
+
+def validate(cfg: ModelConfig) -> None:
+    """Check ranges and cross-field consistency; raise :class:`ConfigError` naming the field."""
+    t = cfg.time
+    _require(t.dt > 0 and math.isfinite(t.dt), "time.dt", f"must be a positive number of seconds, got {t.dt}")
+    _require(t.history_frames >= 1, "time.history_frames", f"must be >= 1, got {t.history_frames}")
+    _require(t.horizon_steps >= 1, "time.horizon_steps", f"must be >= 1, got {t.horizon_steps}")
+    _require(len(cfg.agent_types) > 0, "agent_types", "must name at least one agent type")
+    for name in cfg.agent_types:
+        try:
+            AgentType.parse(name)
+        except ValueError as err:
+            raise ConfigError(f"model config field 'agent_types': {err}") from None
+    _require(len(set(cfg.type_codes)) == len(cfg.type_codes), "agent_types", "has duplicates")
+    m = cfg.map
+    known_channels = ("drivable", "road_divider", "lane_divider", "crosswalk", "walkway")
+    for c in m.channels:
+        _require(c in known_channels, "map.channels", f"unknown channel {c!r}; known {list(known_channels)}")
+    _require(0 < len(m.channels) <= 8, "map.channels", "must list 1..8 channels")
+    for name in cfg.agent_types:
+        _require(name in m.rasters, f"map.rasters.{name}", "missing raster spec for a configured agent type")
+    sizes = {r.size_px for r in m.rasters.values()}
+    _require(len(sizes) == 1, "map.rasters", f"every type must use the same size_px, got {sorted(sizes)}")
+    for k, r in m.rasters.items():
+        _require(r.size_px >= 8, f"map.rasters.{k}.size_px", f"must be >= 8, got {r.size_px}")
+        _require(r.resolution_m > 0, f"map.rasters.{k}.resolution_m", "must be > 0 metres per pixel")
+        _require(0 <= r.behind_m <= r.size_px * r.resolution_m, f"map.rasters.{k}.behind_m",
+                 "must lie within the patch length")
+    for name in m.types:  # types not in agent_types are ignored (e.g. pedestrian-only datasets)
+        try:
+            AgentType.parse(name)
+        except ValueError as err:
+            raise ConfigError(f"model config field 'map.types': {err}") from None
+    _require(m.lane_half_width_m > 0, "map.lane_half_width_m", "must be > 0")
+    _require(m.line_width_m > 0, "map.line_width_m", "must be > 0")
+    e = cfg.encoder
+    for f in ("node_hidden", "edge_hidden", "map_hidden", "future_hidden"):
+        _require(getattr(e, f) >= 1, f"encoder.{f}", "must be >= 1")
+    _require(len(e.map_conv_channels) >= 1 and min(e.map_conv_channels) >= 1, "encoder.map_conv_channels",
+             "must list >= 1 positive widths")
+    _require(0.0 <= e.dropout < 1.0, "encoder.dropout", f"must be in [0, 1), got {e.dropout}")
+    a = cfg.attention
+    _require(a.radius_m > 0, "attention.radius_m", "must be > 0 metres")
+    _require(a.hidden >= 1, "attention.hidden", "must be >= 1")
+    la = cfg.latent
+    _require(la.num_categories >= 2, "latent.num_categories", f"must be >= 2, got {la.num_categories}")
+    _require(la.step_s > 0, "latent.step_s", "must be > 0 seconds")
+    _require(la.max_enumeration >= la.num_categories, "latent.max_enumeration",
+             "must allow at least a single agent (>= num_categories)")
+    _require(la.gibbs_chains >= 1 and la.gibbs_sweeps >= 1, "latent.gibbs_chains", "chains and sweeps >= 1")
+    _require(la.min_hamming >= 0, "latent.min_hamming", "must be >= 0")
+    _require(la.beam_width >= 0, "latent.beam_width", "must be >= 0 (0: the number of requested modes)")
+    _require(la.train_modes >= 1, "latent.train_modes", "must be >= 1")
+    _require(la.train_random_modes >= 0, "latent.train_random_modes", "must be >= 0")
+    p = cfg.policy
+    _require(p.hidden >= 1 and p.interaction_hidden >= 1, "policy.hidden", "must be >= 1")
+    for name in cfg.agent_types:
+        _require(name in p.control_limits, f"policy.control_limits.{name}", "missing for a configured type")
+        _require(name in p.dynamics, f"policy.dynamics.{name}", "missing for a configured type")
+    for k, lim in p.control_limits.items():
+        _require(len(lim) == 2 and min(lim) > 0, f"policy.control_limits.{k}",
+                 f"must be two positive bounds, got {lim}")
+    for k, d in p.dynamics.items():
+        _require(d in ("unicycle", "double_integrator"), f"policy.dynamics.{k}",
+                 f"must be 'unicycle' or 'double_integrator', got {d!r}")
+    lo = cfg.loss
+    for f in ("kl", "collision"):
+        s: ScheduleConfig = getattr(lo, f)
+        _require(s.kind in ("constant", "sigmoid", "linear", "exponential"), f"loss.{f}.kind",
+                 f"must be constant/sigmoid/linear/exponential, got {s.kind!r}")
+        _require(s.width > 0, f"loss.{f}.width", "must be > 0")
+    _require(lo.trajectory_weight >= 0 and lo.heading_weight >= 0, "loss.trajectory_weight", "must be >= 0")
+    _require(lo.collision_alpha > 0, "loss.collision_alpha", "must be > 0")
+
+
+# --------------------------------------------------------------------------------------------- (de)serialisation
+def _to_plain(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, dict):
+        return {k: _to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, tuple):
+        return [_to_plain(v) for v in obj]
+    return obj
+
+
+def _convert(tp: Any, value: Any, path: str) -> Any:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"model config field '{path}': expected a mapping, got {type(value).__name__}")
+        return _build(tp, value, path)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"model config field '{path}': expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
+        if len(args) != len(value):
+            raise ConfigError(f"model config field '{path}': expected {len(args)} values, got {len(value)}")
+        return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
+    if origin is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"model config field '{path}': expected a mapping, got {value!r}")
+        return {str(k): _convert(args[1], v, f"{path}.{k}") for k, v in value.items()}
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _convert(inner[0], value, path)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"model config field '{path}': expected true/false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"model config field '{path}': expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"model config field '{path}': expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"model config field '{path}': expected a string, got {value!r}")
+        return value
+    return value
+
+
+def _build(cls: type[T], data: Mapping[str, Any], path: str) -> T:
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - names)
+    if unknown:
+        where = path or "<root>"
+        raise ConfigError(f"model config field '{where}': unknown key(s) {unknown}; known {sorted(names)}")
+    kwargs = {k: _convert(hints[k], v, f"{path}.{k}" if path else k) for k, v in data.items()}
+    return cls(**kwargs)
+
+
+def from_dict(data: Mapping[str, Any]) -> ModelConfig:
+    """Build and validate a :class:`ModelConfig` from a plain nested mapping (missing keys: defaults)."""
+    d = dict(data)
+    d.pop("base", None)
+    return _build(ModelConfig, d, "")
+
+
+def _expand_dotted(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in overrides.items():
+        parts = str(k).split(".")
+        cur = out
+        for p in parts[:-1]:
+            cur = cur.setdefault(p, {})
+            if not isinstance(cur, dict):
+                raise ConfigError(f"model config override '{k}': '{p}' is not a section")
+        val = _expand_dotted(v) if isinstance(v, Mapping) else v
+        if isinstance(val, dict) and isinstance(cur.get(parts[-1]), dict):
+            _merge(cur[parts[-1]], val, k)
+        else:
+            cur[parts[-1]] = val
+    return out
+
+
+def _merge(dst: dict[str, Any], src: Mapping[str, Any], path: str) -> None:
+    for k, v in src.items():
+        p = f"{path}.{k}" if path else k
+        if isinstance(v, Mapping) and isinstance(dst.get(k), dict) and k not in ("rasters", "control_limits",
+                                                                                   "dynamics"):
+            _merge(dst[k], v, p)
+        elif isinstance(v, Mapping) and isinstance(dst.get(k), dict):
+            # per-type maps: merge per type key, each value replaced or merged
+            for kk, vv in v.items():
+                if isinstance(vv, Mapping) and isinstance(dst[k].get(kk), dict):
+                    _merge(dst[k][kk], vv, f"{p}.{kk}")
+                else:
+                    dst[k][kk] = copy.deepcopy(vv)
+        else:
+            dst[k] = copy.deepcopy(v)
+
+
+# --------------------------------------------------------------------------------------------- presets
+#: Built-in presets as overrides of the defaults (``configs/model/*.yaml`` mirror these).
+BUILTIN_PRESETS: dict[str, dict[str, Any]] = {
+    "simmf": {"name": "simmf"},
+    "wo_T": {"name": "wo_T", "latent": {"temporal": False}},
+    "wo_A": {"name": "wo_A", "attention": {"enabled": False}},
+    "scept": {
+        "name": "scept",
+        "attention": {"enabled": False},
+        "latent": {"temporal": False},
+        "map": {"types": ["VEHICLE"]},
+    },
+}
+
+
+#: Per-dataset overrides to combine with any preset, e.g.
+#: ``load_model_config("wo_T", DATASET_OVERRIDES["eth_ucy"])``. ETH/UCY: 2.5 Hz, 8 observed / 12
+#: predicted frames, pedestrians only, no map (ScePT's pedestrian setting uses K = 6 categories).
+DATASET_OVERRIDES: dict[str, dict[str, Any]] = {
+    "nuscenes": {},
+    "eth_ucy": {
+        "time": {"dt": 0.4, "history_frames": 8, "horizon_steps": 12},
+        "agent_types": ["PEDESTRIAN"],
+        "map": {"enabled": False},
+        "latent": {"num_categories": 6, "max_enumeration": 1296},
+    },
+}
+
+
+def preset_dir() -> Path:
+    """``configs/model`` at the repository root (may not exist for an installed package)."""
+    return Path(__file__).resolve().parents[3] / "configs" / "model"
+
+
+def _load_yaml_chain(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    if path in seen:
+        raise ConfigError(f"model config {path}: 'base' chain loops through {[str(p) for p in seen]}")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise ConfigError(f"model config {path}: invalid YAML ({e})") from None
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f"model config {path}: top level must be a mapping, got {type(raw).__name__}")
+    base = raw.pop("base", None)
+    if base is None:
+        return raw
+    bpath = Path(base) if str(base).endswith((".yaml", ".yml")) else path.parent / f"{base}.yaml"
+    if not bpath.is_absolute():
+        bpath = path.parent / bpath if str(base).endswith((".yaml", ".yml")) else bpath
+    if not bpath.exists() and str(base) in BUILTIN_PRESETS:
+        data = copy.deepcopy(BUILTIN_PRESETS[str(base)])
+    else:
+        data = _load_yaml_chain(bpath, (*seen, path))
+    _merge(data, raw, "")
+    return data
+
+
+def load_model_config(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> ModelConfig:
+    """Load a preset by name (``"simmf"``, ``"wo_T"``, ``"wo_A"``, ``"scept"``) or a YAML file path,
+    apply ``overrides`` (nested or dotted keys), validate and return the :class:`ModelConfig`."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml"):
+        if not p.exists():
+            raise ConfigError(f"model config file {p} does not exist")
+        data = _load_yaml_chain(p)
+    else:
+        name = str(name_or_path)
+        f = preset_dir() / f"{name}.yaml"
+        if f.exists():
+            data = _load_yaml_chain(f)
+        elif name in BUILTIN_PRESETS:
+            data = copy.deepcopy(BUILTIN_PRESETS[name])
+        else:
+            known = sorted(set(BUILTIN_PRESETS) | {q.stem for q in preset_dir().glob("*.yaml")})
+            raise ConfigError(f"unknown model preset {name!r}; known presets {known} (or pass a .yaml path)")
+    base = ModelConfig().to_dict()
+    _merge(base, data, "")
+    if overrides:
+        _merge(base, _expand_dotted(overrides), "")
+    return from_dict(base)

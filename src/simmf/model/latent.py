@@ -1,0 +1,309 @@
+"""Discrete joint latents over a clique: factor-graph potentials, exact enumeration, Gibbs sampling,
+diversity-filtered beam selection.
+
+At each latent step every agent ``i`` of a clique of ``n`` agents has a categorical ``z_i`` with ``K``
+categories. The joint over the clique is a factor graph with node and ordered-pair potentials::
+
+    log phi(z) = sum_i f_i(z_i) + sum_{i != j} g_ij(z_i, z_j),        p(z) = phi(z) / Z
+
+* :func:`enumerate_log_potentials` builds the full table ``[..., K**n]`` by broadcasting (flattened
+  in ``itertools.product(range(K), repeat=n)`` order: agent 0 is the most significant digit), used
+  when ``K**n <= max_enumeration``. Tables are normalised with ``log_softmax`` (no clamping first).
+* :func:`gibbs_sample` draws from the same distribution when the table is too large: parallel
+  chains, systematic-scan sweeps over agents, each agent resampled from
+  ``p(z_i | z_-i) ∝ exp(f_i(z_i) + sum_j g_ij(z_i, z_j) + g_ji(z_j, z_i))`` with the Gumbel-max trick.
+  Distributions on a Gibbs clique are normalised over the distinct sampled assignments (the support
+  the chains found), see :func:`restricted_log_probs`.
+* :func:`select_beam` picks the next hypotheses of a beam search over latent steps: best total
+  score first, skipping any candidate within Hamming distance ``< min_hamming`` (over the whole
+  latent sequence) of an already picked one unless nothing else is left, optionally plus uniformly
+  random extra candidates (training).
+
+:class:`FactorPotentials` (the learned ``f`` and ``g``) has
+``(Dn + 1) * Hp + (Hp + 1) * K + (De + 1) * Hp + (Hp + 1) * K**2`` parameters for one hidden layer of
+width ``Hp``, node input width ``Dn`` and pair input width ``De``: 29,076 for the default prior
+(``Dn = 260 = Dx + H``, ``De = 172 = De_edge + 2 H + 12``, ``Hp = 64``, ``K = 4``) and 41,364 for the
+posterior (``Dn = 324``, ``De = 300``: plus the future encodings of the segment).
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+from collections.abc import Callable
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+NEG_INF = float("-inf")
+
+
+# --------------------------------------------------------------------------------------------- tables
+@functools.lru_cache(maxsize=64)
+def _assignments_cpu(n: int, k: int) -> Tensor:
+    if n == 0:
+        return torch.zeros((1, 0), dtype=torch.int64)
+    codes = torch.arange(k**n, dtype=torch.int64)
+    powers = k ** torch.arange(n - 1, -1, -1, dtype=torch.int64)
+    return (codes[:, None] // powers[None, :]) % k
+
+
+def assignments(n: int, k: int, device: torch.device | None = None) -> Tensor:
+    """All ``K**n`` joint assignments ``[K**n, n]`` (int64) in ``itertools.product`` order."""
+    a = _assignments_cpu(n, k)
+    return a if device is None or device.type == "cpu" else a.to(device)
+
+
+def enumerate_log_potentials(node: Tensor, edge: Tensor) -> Tensor:
+    """Unnormalised ``log phi`` for every joint assignment.
+
+    ``node [..., n, K]``, ``edge [..., n, n, K, K]`` (``edge[..., i, j, a, b] = g_ij(a, b)``; the
+    diagonal ``i == j`` is ignored) -> ``[..., K**n]`` in :func:`assignments` order.
+    """
+    *lead, n, k = node.shape
+    table = node.new_zeros((*lead, *([k] * n)))
+    nl = len(lead)
+    for i in range(n):
+        shape = [1] * n
+        shape[i] = k
+        table = table + node[..., i, :].reshape(*lead, *shape)
+    for i in range(n):
+        for j in range(i + 1, n):
+            m = edge[..., i, j, :, :] + edge[..., j, i, :, :].transpose(-1, -2)  # [..., K(z_i), K(z_j)]
+            shape = [1] * n
+            shape[i] = k
+            shape[j] = k
+            table = table + m.reshape(*lead, *shape)
+    return table.reshape(*lead, k**n) if nl or n else table.reshape(k**n)
+
+
+def score_assignments(node: Tensor, edge: Tensor, z: Tensor) -> Tensor:
+    """``log phi(z)`` of given assignments.
+
+    ``node [B, n, K]``, ``edge [B, n, n, K, K]``, ``z [B, Q, n]`` (int64) -> ``[B, Q]``.
+    """
+    b, n, k = node.shape
+    q = z.shape[1]
+    bi = torch.arange(b, device=node.device)[:, None, None]
+    ni = torch.arange(n, device=node.device)[None, None, :]
+    node_term = node[bi, ni, z].sum(-1)  # [B, Q]
+    if n < 2:
+        return node_term
+    up_i, up_j = torch.triu_indices(n, n, offset=1, device=node.device)
+    ii = torch.cat([up_i, up_j])  # every ordered pair i != j
+    jj = torch.cat([up_j, up_i])
+    code = z[:, :, ii] * k + z[:, :, jj]  # [B, Q, P]
+    e = edge.reshape(b, n * n, k * k)
+    pair = (ii * n + jj)[None, None, :].expand(b, q, -1)
+    edge_term = e[bi, pair, code].sum(-1)
+    return node_term + edge_term
+
+
+def restricted_log_probs(logphi: Tensor, keep: Tensor) -> Tensor:
+    """Normalise ``logphi [..., Q]`` over the entries with ``keep [..., Q]`` (others -> -inf)."""
+    masked = torch.where(keep, logphi, torch.full_like(logphi, NEG_INF))
+    return masked - torch.logsumexp(masked, dim=-1, keepdim=True)
+
+
+def first_occurrence(z: Tensor) -> Tensor:
+    """``[..., Q]`` bool: whether assignment ``z[..., q, :]`` (``[..., Q, n]``) differs from every earlier one."""
+    eq = (z[..., :, None, :] == z[..., None, :, :]).all(-1)  # [..., Q, Q]
+    earlier = torch.tril(torch.ones(eq.shape[-1], eq.shape[-1], dtype=torch.bool, device=z.device), diagonal=-1)
+    return ~(eq & earlier).any(-1)
+
+
+def kl_categorical(log_q: Tensor, log_p: Tensor) -> Tensor:
+    """``KL(q || p)`` over the last axis of normalised log tables (``-inf`` entries allowed)."""
+    q = log_q.exp()
+    diff = torch.where(q > 0, log_q - log_p, torch.zeros_like(log_q))
+    return (q * diff).sum(-1).clamp_min(0.0)
+
+
+# --------------------------------------------------------------------------------------------- Gibbs
+def gibbs_sample(
+    node: Tensor,
+    edge: Tensor,
+    mask: Tensor | None = None,
+    num_chains: int = 64,
+    num_sweeps: int = 8,
+    generator: torch.Generator | None = None,
+    init: Tensor | None = None,
+) -> Tensor:
+    """Gibbs samples of the factor graph (no gradient).
+
+    ``node [B, n, K]``, ``edge [B, n, n, K, K]``, ``mask [B, n]`` (padded members are held at 0 and
+    contribute nothing) -> ``z [B, num_chains, n]`` (int64), the chains' states after ``num_sweeps``
+    systematic sweeps from a uniform random start (or ``init [B, num_chains, n]``).
+    """
+    with torch.no_grad():
+        b, n, k = node.shape
+        dev = node.device
+        if mask is None:
+            mask = torch.ones(b, n, dtype=torch.bool, device=dev)
+        pm = (mask[:, :, None] & mask[:, None, :]).to(node.dtype)
+        eye = torch.eye(n, dtype=node.dtype, device=dev)
+        pm = pm * (1 - eye)
+        # symmetrised pair term S[b, i, j, z_i, z_j] = g_ij(z_i, z_j) + g_ji(z_j, z_i)
+        s = (edge + edge.transpose(1, 2).transpose(-1, -2)) * pm[..., None, None]
+        s_t = s.transpose(-1, -2).contiguous()  # [B, i, j, z_j, z_i]
+        nodem = node * mask[..., None].to(node.dtype)
+        if init is None:
+            z = torch.randint(0, k, (b, num_chains, n), device=dev, generator=generator)
+        else:
+            z = init.clone()
+        z = torch.where(mask[:, None, :], z, torch.zeros_like(z))
+        bi = torch.arange(b, device=dev)[:, None, None]
+        ji = torch.arange(n, device=dev)[None, None, :]
+        for _ in range(num_sweeps):
+            for i in range(n):
+                # logits [B, C, K] = f_i + sum_j S[b, i, j, :, z_j]
+                pair = s_t[:, i][bi, ji, z]  # [B, C, n, K]
+                logits = nodem[:, i, None, :] + pair.sum(2)
+                u = torch.rand(logits.shape, device=dev, generator=generator, dtype=logits.dtype)
+                gumbel = -torch.log(-torch.log(u.clamp(1e-12, 1.0 - 1e-7)))
+                zi = torch.argmax(logits + gumbel, dim=-1)
+                z[:, :, i] = torch.where(mask[:, i, None], zi, torch.zeros_like(zi))
+        return z
+
+
+# --------------------------------------------------------------------------------------------- beam
+def select_beam(
+    rank: Tensor,
+    prefix: Tensor,
+    cand: Tensor,
+    width: int,
+    min_hamming: int,
+    num_random: int = 0,
+    generator: torch.Generator | None = None,
+) -> tuple[Tensor, Tensor]:
+    """Pick ``width`` (+ ``num_random``) of the ``F = M * Q`` (parent, assignment) candidates per group
+    (no gradient).
+
+    ``rank [G, M * Q]`` total scores (``-inf``: invalid; flat index ``f = parent * Q + q``),
+    ``prefix [G, M, D]`` the parents' latent sequences so far, ``cand [G, M, Q, n]`` the assignments;
+    candidate ``f``'s full sequence is ``prefix[parent] ++ cand[parent, q]``. See :func:`select_beam_by`.
+    """
+    q = cand.shape[2]
+
+    def seq_of(top_i: Tensor) -> Tensor:
+        gi = torch.arange(rank.shape[0], device=rank.device)[:, None]
+        par, qi = top_i // q, top_i % q
+        return torch.cat([prefix[gi, par], cand[gi, par, qi]], -1)
+
+    return select_beam_by(rank, seq_of, width, min_hamming, num_random, generator)
+
+
+def select_beam_by(
+    rank: Tensor,
+    seq_of: Callable[[Tensor], Tensor],
+    width: int,
+    min_hamming: int,
+    num_random: int = 0,
+    generator: torch.Generator | None = None,
+) -> tuple[Tensor, Tensor]:
+    """Pick ``width`` (+ ``num_random``) of ``F`` candidates per group (no gradient).
+
+    ``rank [G, F]`` total scores (``-inf``: invalid); ``seq_of(index [G, P]) -> [G, P, D]`` gives the
+    full latent sequences (over all latent steps so far) of candidates, so that they are only built
+    for the best ``P = max(3 width, width + 8)``. Greedy: repeatedly take the best-ranked remaining
+    candidate whose Hamming distance to every taken one is ``>= min_hamming``; when none qualifies,
+    the best remaining one. Then ``num_random`` uniformly random remaining valid candidates.
+
+    Returns ``(index [G, width + num_random]`` into ``F``, ``ok [G, width + num_random]`` bool); a slot
+    without a valid candidate repeats the first pick with ``ok = False``.
+    """
+    with torch.no_grad():
+        g, f = rank.shape
+        dev = rank.device
+        pool = min(f, max(3 * width, width + 8))
+        top_s, top_i = torch.topk(rank, pool, dim=1)
+        top_seq = seq_of(top_i)  # [G, pool, D]
+        d = top_seq.shape[-1]
+        # pairwise Hamming distances in the pool via one-hot agreement counts: D - <onehot_a, onehot_b>
+        kk = int(top_seq.max()) + 1 if top_seq.numel() else 1
+        oh = torch.nn.functional.one_hot(top_seq, kk).reshape(g, pool, d * kk).to(torch.float32)
+        ham_all = (d - torch.bmm(oh, oh.transpose(1, 2))).round().to(torch.int64).cpu().numpy()  # [G, pool, pool]
+        # greedy diversity filter on the small pool, in numpy (dozens of tiny sequential steps)
+        avail = np.isfinite(top_s.cpu().numpy())
+        mind = np.full((g, pool), d + 1, dtype=np.int64)
+        rows = np.arange(g)
+        picks = np.zeros((g, width), dtype=np.int64)
+        oks = np.zeros((g, width), dtype=bool)
+        for w in range(width):
+            elig = avail & (mind >= min_hamming)
+            pick = np.where(elig.any(1), elig.argmax(1), avail.argmax(1))
+            ok = avail[rows, pick]
+            avail[rows, pick] &= ~ok
+            mind = np.where(ok[:, None], np.minimum(mind, ham_all[rows, pick]), mind)
+            picks[:, w] = pick
+            oks[:, w] = ok
+        idx = torch.gather(top_i, 1, torch.as_tensor(picks, device=dev))
+        okt = torch.as_tensor(oks, device=dev)
+        if num_random > 0:
+            chosen = torch.zeros(g, f, dtype=torch.bool, device=dev)
+            chosen.scatter_(1, idx, okt)
+            keys = torch.rand(g, f, device=dev, generator=generator)
+            keys = torch.where(torch.isfinite(rank) & ~chosen, keys, torch.full_like(keys, -1.0))
+            r = min(num_random, f)
+            rk, ri = torch.topk(keys, r, dim=1)
+            idx = torch.cat([idx, ri], 1)
+            okt = torch.cat([okt, rk >= 0], 1)
+            if r < num_random:
+                extra = num_random - r
+                idx = torch.cat([idx, idx[:, :1].expand(-1, extra)], 1)
+                okt = torch.cat([okt, torch.zeros(g, extra, dtype=torch.bool, device=dev)], 1)
+        idx = torch.where(okt, idx, idx[:, :1].expand_as(idx))
+        return idx, okt
+
+
+# --------------------------------------------------------------------------------------------- potentials
+def mlp(sizes: list[int], dropout: float = 0.0) -> nn.Module:
+    """``Linear -> ReLU (-> Dropout) -> ... -> Linear`` with every layer registered (identity for one size)."""
+    if len(sizes) < 2:
+        return nn.Identity()
+    layers: list[nn.Module] = []
+    for a, b in itertools.pairwise(sizes[:-1]):
+        layers += [nn.Linear(a, b), nn.ReLU()]
+        if dropout > 0:
+            layers.append(nn.Dropout(dropout))
+    layers.append(nn.Linear(sizes[-2], sizes[-1]))
+    return nn.Sequential(*layers)
+
+
+class FactorPotentials(nn.Module):
+    """Learned node and ordered-pair log potentials for one latent step.
+
+    Node potentials ``f [A, M, K]`` come from an MLP on ``[static_i, dynamic_i]`` and pair potentials
+    ``g [E, M, K, K]`` from an MLP on ``[static_ij, dynamic_ij]``: the static part (encodings) is the same
+    for every hypothesis and latent step, the dynamic part (decoder state, current relative state,
+    future encoding) changes. The first layer is split accordingly, ``W [s, d] = W_s s + W_d d``
+    (identical to one Linear on the concatenation), so that ``W_s s`` is computed once per batch by
+    :meth:`prepare`.
+    """
+
+    def __init__(self, node_static: int, node_dynamic: int, pair_static: int, pair_dynamic: int,
+                 num_categories: int, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        self.k = num_categories
+        k = num_categories
+        first_n = hidden[0] if hidden else k
+        first_p = hidden[0] if hidden else k * k
+        self.node_s = nn.Linear(node_static, first_n)
+        self.node_d = nn.Linear(node_dynamic, first_n, bias=False)
+        self.pair_s = nn.Linear(pair_static, first_p)
+        self.pair_d = nn.Linear(pair_dynamic, first_p, bias=False)
+        self.node_tail: nn.Module = nn.Sequential(nn.ReLU(), mlp([*hidden, k])) if hidden else nn.Identity()
+        self.pair_tail: nn.Module = nn.Sequential(nn.ReLU(), mlp([*hidden, k * k])) if hidden else nn.Identity()
+
+    def prepare(self, node_static: Tensor, pair_static: Tensor) -> tuple[Tensor, Tensor]:
+        """First-layer static terms: ``[A, Ds] -> [A, H]`` and ``[E, Ps] -> [E, H]``."""
+        return self.node_s(node_static), self.pair_s(pair_static)
+
+    def forward(self, node_pre: Tensor, node_dynamic: Tensor, pair_pre: Tensor, pair_dynamic: Tensor) -> tuple[
+            Tensor, Tensor]:
+        """``node_pre [A, H]`` (from :meth:`prepare`), ``node_dynamic [A, M, Dd]``, ``pair_pre [E, H]``,
+        ``pair_dynamic [E, M, Pd]`` -> ``f [A, M, K]``, ``g [E, M, K, K]``."""
+        f = self.node_tail(node_pre[:, None] + self.node_d(node_dynamic))
+        g = self.pair_tail(pair_pre[:, None] + self.pair_d(pair_dynamic))
+        return f, g.reshape(*g.shape[:-1], self.k, self.k)

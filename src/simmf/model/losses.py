@@ -1,0 +1,69 @@
+"""Loss terms (no parameters). Weights and annealing schedules come from
+:class:`~simmf.model.config.LossConfig`; :meth:`simmf.model.simmf.SIMMF.loss` combines them::
+
+    total = trajectory_weight * matching + heading_weight * heading
+            + kl_weight(step) * kl + collision_weight(step) * collision
+
+* **matching**: for every clique and decoded joint mode ``b``, the sum over its agents of the mean
+  displacement (m) over valid future steps (agent frame), weighted by the posterior probability of
+  the mode renormalised over the decoded modes (gradient flows into the weights, so the posterior
+  learns which latent sequence explains the future), averaged over agents with a future;
+* **kl**: ``KL(q || p)`` of each latent step's joint table, averaged over the beam's parent
+  hypotheses (posterior weights) and summed over latent steps, averaged over cliques;
+* **collision**: ``sigmoid(-alpha (d_ij - margin))`` on the signed distance ``d_ij`` (m) between every
+  ordered pair of predicted agents of a clique at every step (agents approximated by three discs
+  along their length), weighted by the (detached) posterior mode weights, summed over pairs,
+  averaged over steps and agents: the scene-consistency penalty.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+
+def wrap_angle(a: Tensor) -> Tensor:
+    """Angles (rad) to ``[-pi, pi)``."""
+    return torch.remainder(a + torch.pi, 2 * torch.pi) - torch.pi
+
+
+def safe_norm(v: Tensor, eps: float = 1e-9) -> Tensor:
+    """``|v|`` over the last axis with a finite gradient at 0."""
+    return torch.sqrt((v * v).sum(-1) + eps)
+
+
+def displacement_loss(pred: Tensor, target: Tensor, mask: Tensor) -> Tensor:
+    """Mean L2 displacement (m) over valid steps. ``pred [A, B, T, 2]``, ``target [A, T, 2]``,
+    ``mask [A, T]`` -> ``[A, B]`` (0 for agents without valid steps)."""
+    d = safe_norm(pred - target[:, None]) * mask[:, None].to(pred.dtype)
+    return d.sum(-1) / mask.sum(-1).clamp(min=1)[:, None].to(pred.dtype)
+
+
+def heading_loss(pred: Tensor, target: Tensor, mask: Tensor) -> Tensor:
+    """Mean absolute wrapped heading error (rad). ``pred [A, B, T]``, ``target [A, T]`` -> ``[A, B]``."""
+    d = wrap_angle(pred - target[:, None]).abs() * mask[:, None].to(pred.dtype)
+    return d.sum(-1) / mask.sum(-1).clamp(min=1)[:, None].to(pred.dtype)
+
+
+def disc_centers(pos: Tensor, heading: Tensor, size: Tensor) -> tuple[Tensor, Tensor]:
+    """Three discs covering an oriented box: ``pos [..., 2]``, ``heading [...]``, ``size [..., 2]``
+    (length, width) -> (centres ``[..., 3, 2]``, radius ``[...]`` = width / 2)."""
+    off = ((size[..., 0] - size[..., 1]) / 2).clamp(min=0.0)
+    k = torch.tensor([-1.0, 0.0, 1.0], dtype=pos.dtype, device=pos.device)
+    d = off[..., None] * k  # [..., 3]
+    c = pos[..., None, :] + d[..., None] * torch.stack([torch.cos(heading), torch.sin(heading)], -1)[..., None, :]
+    return c, size[..., 1] / 2
+
+
+def signed_distance(p_i: Tensor, th_i: Tensor, s_i: Tensor, p_j: Tensor, th_j: Tensor, s_j: Tensor) -> Tensor:
+    """Approximate signed distance (m, < 0 when overlapping) between two agents (disc covers).
+    Positions ``[..., 2]``, headings ``[...]``, sizes ``[..., 2]`` (broadcastable) -> ``[...]``."""
+    ci, ri = disc_centers(p_i, th_i, s_i)
+    cj, rj = disc_centers(p_j, th_j, s_j)
+    d = safe_norm(ci[..., :, None, :] - cj[..., None, :, :])  # [..., 3, 3]
+    return d.flatten(-2).min(-1).values - ri - rj
+
+
+def collision_penalty(sd: Tensor, alpha: float, margin: float) -> Tensor:
+    """``sigmoid(-alpha (sd - margin))``: ~1 when overlapping, ~0 when apart."""
+    return torch.sigmoid(-alpha * (sd - margin))

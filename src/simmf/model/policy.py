@@ -1,0 +1,84 @@
+"""Closed-loop policy decoder conditioned on the current latent ``z_t``.
+
+Rows are (agent, hypothesis) pairs, ``R = A_t * B``; pairs are (ordered clique pair, hypothesis),
+``Pr = E_c * B``. At every policy step, for every row:
+
+1. ego features ``[R, 7]`` of the current predicted state in the agent's frame at ``t``:
+   ``x, y`` / pos_scale, ``cos, sin`` heading, ``vx, vy, speed`` / vel_scale;
+2. interaction: each clique neighbour's current predicted state relative to the agent (pair
+   features ``[Pr, 9 + NT]``: :func:`~simmf.model.attention.relative_geometry`, neighbour size / 5 m,
+   neighbour type one-hot) -> ``phi = MLP`` ``[Pr, Di]``, additive attention with the GRU state as
+   query (segment softmax over the row's neighbours: no padding, zeros when alone) -> ``[R, Di]``;
+3. ``h' = GRUCell([ego, one-hot z_t, interaction, ctx], h)`` with ``ctx = ReLU(Linear(x))`` the static
+   encoding and ``h_0 = tanh(Linear(x))``;
+4. raw controls ``[R, 2]`` from a per-dynamics head ``MLP([h', ego])``; the model bounds them
+   (``tanh * limits``) and integrates them (:mod:`simmf.model.dynamics`).
+
+The GRU state ``h`` is also "what has been decoded so far" for the next latent step's potentials.
+Parameters (defaults ``x = 196, H = 64, Di = 32, K = 4``, hidden ``(64,)``): 72,516 (60,228 with
+``x = 100``, i.e. without attention); the GRU cell is 33,216 of them.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from simmf.model.attention import segment_softmax
+from simmf.model.latent import mlp
+
+EGO_FEATURES = 7
+
+
+def ego_features(state: Tensor, speed: Tensor, pos_scale: float, vel_scale: float) -> Tensor:
+    """``state [R, 5]`` (x, y, heading, vx, vy), ``speed [R]`` -> ``[R, 7]``."""
+    return torch.cat(
+        [state[:, 0:2] / pos_scale, torch.cos(state[:, 2:3]), torch.sin(state[:, 2:3]), state[:, 3:5] / vel_scale,
+         speed[:, None] / vel_scale],
+        -1,
+    )
+
+
+class ClosedLoopPolicy(nn.Module):
+    """See module docstring."""
+
+    def __init__(self, x_dim: int, pair_dim: int, num_categories: int, hidden: int, interaction_hidden: int,
+                 mlp_hidden: tuple[int, ...], num_dynamics: int) -> None:
+        super().__init__()
+        self.hidden = hidden
+        self.h0 = nn.Linear(x_dim, hidden)
+        self.ctx = nn.Linear(x_dim, hidden)
+        self.phi = mlp([pair_dim, interaction_hidden, interaction_hidden])
+        self.att_q = nn.Linear(hidden, interaction_hidden)
+        self.att_k = nn.Linear(interaction_hidden, interaction_hidden, bias=False)
+        self.att_w = nn.Linear(interaction_hidden, 1, bias=False)
+        self.gru = nn.GRUCell(EGO_FEATURES + num_categories + interaction_hidden + hidden, hidden)
+        self.heads = nn.ModuleList(mlp([hidden + EGO_FEATURES, *mlp_hidden, 2]) for _ in range(num_dynamics))
+        self.interaction_hidden = interaction_hidden
+
+    def initial_state(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """Static encodings ``x [A, Dx]`` -> (``h_0 [A, H]``, ``ctx [A, H]``)."""
+        return torch.tanh(self.h0(x)), torch.relu(self.ctx(x))
+
+    def interaction(self, h: Tensor, pair_feats: Tensor, dst: Tensor) -> Tensor:
+        """Attention summary ``[R, Di]`` of the neighbours ``pair_feats [Pr, Dp]`` of rows ``dst [Pr]``."""
+        out = h.new_zeros((h.shape[0], self.interaction_hidden))
+        if dst.numel() == 0:
+            return out
+        phi = self.phi(pair_feats)
+        s = self.att_w(torch.tanh(self.att_q(h)[dst] + self.att_k(phi))).squeeze(-1)
+        w = segment_softmax(s, dst, h.shape[0])
+        return out.index_add(0, dst, w[:, None] * phi)
+
+    def forward(self, h: Tensor, ego: Tensor, z_onehot: Tensor, ctx: Tensor, pair_feats: Tensor, pair_dst: Tensor,
+                dyn: Tensor) -> tuple[Tensor, Tensor]:
+        """One step: rows' GRU state ``h [R, H]``, ``ego [R, 7]``, ``z_onehot [R, K]``, ``ctx [R, H]``, pair
+        features ``[Pr, Dp]`` of rows ``pair_dst [Pr]``, dynamics id ``dyn [R]`` -> (raw controls ``[R, 2]``,
+        ``h' [R, H]``)."""
+        inter = self.interaction(h, pair_feats, pair_dst)
+        h = self.gru(torch.cat([ego, z_onehot, inter, ctx], -1), h)
+        inp = torch.cat([h, ego], -1)
+        raw = self.heads[0](inp)
+        for d in range(1, len(self.heads)):  # every head on every row, kept where the dynamics match
+            raw = torch.where((dyn == d)[:, None], self.heads[d](inp), raw)
+        return raw, h

@@ -1,0 +1,634 @@
+"""The assembled :class:`SIMMF` model: local encoders -> global attention -> time-dependent joint
+latents (beam search over latent steps) -> closed-loop policy through dynamics.
+
+Data flow for a :class:`~simmf.model.batch.CliqueBatch` (``A`` agents of which ``A_t`` targets, ``C``
+cliques, ``E`` edges of which ``E_c`` inside predicted cliques, ``B`` hypotheses, ``S`` latent steps of
+``L`` policy steps, ``T`` horizon steps, ``K`` categories, ``NT`` agent types):
+
+1. **Local encodings** (:mod:`~simmf.model.encoders`): node history ``[A, Dh]``, edge histories
+   ``[E, De]`` averaged per agent ``[A, De]``, map ``[A, Dm]`` (zeros for agents without a raster).
+2. **Global attention** (:mod:`~simmf.model.attention`, when enabled): local ⊕ global
+   ``[A, 2 (Dm + Dh + De)]``. Appending the type one-hot and the map flag gives the static encoding
+   ``x [A, Dx]`` (``Dx = 196`` by default; 100 without attention).
+3. **Latents and decoding**, latent step ``s = 0 .. S-1``, for the current beam of ``M`` hypotheses
+   per clique (``M = 1`` at ``s = 0``):
+
+   * prior potentials ``p``: node ``f = MLP([x_i, h_i])`` ``[A_t, M, K]`` and pair
+     ``g = MLP([e_ij, h_i, h_j, rel_ij])`` ``[E_c, M, K, K]``, where ``h`` is the policy GRU state
+     (what has been decoded so far) and ``rel_ij`` the current predicted relative state; the
+     posterior ``q`` (training) adds the future encodings of segment ``s``;
+   * each clique's joint at step ``s``: an exact table ``[K**n]`` when ``K**n <= max_enumeration``,
+     else Gibbs samples (:mod:`~simmf.model.latent`);
+   * beam selection over (parent hypothesis, joint assignment) by cumulative log probability
+     (posterior when training, prior when predicting), Hamming-diverse over whole sequences;
+   * the chosen hypotheses are rolled out for the ``L`` policy steps of the segment
+     (:mod:`~simmf.model.policy`, :mod:`~simmf.model.dynamics`): states ``[A_t, B, L, 5]``.
+
+   Without temporal latents (``wo_T``, ``scept``) ``S = 1`` and ``L = T``.
+4. **Outputs**: joint trajectories ``[A_t, B, T, 5]`` in each agent's frame, sequence log
+   probabilities ``[C, B]``; :meth:`SIMMF.predict` converts the ``N`` best to the world frame.
+
+Parameter counts (default configuration, three agent types; ``SIMMF(cfg).parameter_counts()``):
+
+============ ======== ======== ====================================================================
+module       simmf    wo_A     notes
+============ ======== ======== ====================================================================
+node_enc     25,888   25,888   3 types x (pre-encoder + LSTM 32)
+edge_enc     78,912   78,912   9 ordered type pairs x 8,768
+map_enc      31,600   31,600   shared CNN
+attention    14,496   --       3 heads x 4,832
+policy       72,516   60,228   depends on ``Dx`` (196 with attention, 100 without)
+fut_enc      12,928   12,928   posterior only
+prior        29,076   22,932   node 16,964 + pair 12,112 (simmf)
+posterior    41,364   35,220
+**total**    306,780  267,708  ``wo_T`` = ``simmf``, ``scept`` = ``wo_A`` (the latent steps share weights)
+============ ======== ======== ====================================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from simmf.model import dynamics as dyn
+from simmf.model import losses as L
+from simmf.model.attention import GlobalAttention, relative_features, relative_geometry
+from simmf.model.batch import EDGE_FEATURES, CliqueBatch
+from simmf.model.config import ModelConfig
+from simmf.model.encoders import EdgeHistoryEncoder, FutureEncoder, MapEncoder, NodeHistoryEncoder
+from simmf.model.latent import (
+    FactorPotentials,
+    enumerate_log_potentials,
+    first_occurrence,
+    gibbs_sample,
+    kl_categorical,
+    restricted_log_probs,
+    score_assignments,
+    select_beam_by,
+)
+from simmf.model.policy import ClosedLoopPolicy, ego_features
+from simmf.scene.types import AgentType
+
+NEG_INF = float("-inf")
+
+
+@dataclasses.dataclass
+class Prediction:
+    """Joint predictions of the target agents of a batch (``A`` agents, ``N`` modes, ``T`` steps, ``S``
+    latent steps). Modes are joint per clique: mode ``k`` of every agent of a clique comes from the
+    same latent sequence and has the same probability.
+
+    ``trajectories [A, N, T, 2]`` world ``x, y`` (m, float64); ``headings [A, N, T]`` world (rad);
+    ``probabilities [A, N]`` (sum to 1 over each agent's valid modes); ``mode_valid [A, N]`` (False for
+    padding when a clique has fewer than ``N`` distinct modes, probability 0); ``latents [A, N, S]``;
+    ``clique [A]`` batch clique index; ``clique_label [A]``; ``scene_index [A]`` (position of the item
+    in the builder's input list); ``timestep [A]``; ``scene_agent [A]`` (index in the scene);
+    ``agent_ids`` / ``scene_ids`` (one string per agent).
+    """
+
+    trajectories: Tensor
+    headings: Tensor
+    probabilities: Tensor
+    mode_valid: Tensor
+    latents: Tensor
+    clique: Tensor
+    clique_label: Tensor
+    scene_index: Tensor
+    timestep: Tensor
+    scene_agent: Tensor
+    agent_ids: list[str]
+    scene_ids: list[str]
+
+    def to(self, device: torch.device | str) -> Prediction:
+        changes = {f.name: getattr(self, f.name).to(device) for f in dataclasses.fields(self)
+                   if isinstance(getattr(self, f.name), Tensor)}
+        return dataclasses.replace(self, **changes)
+
+
+@dataclasses.dataclass
+class Decoded:
+    """Internal decoding result (``A_t`` targets, ``C`` cliques, ``B`` hypotheses)."""
+
+    traj: Tensor  # [A_t, B, T, 5] agent frame
+    score_p: Tensor  # [C, B] prior log probability of each sequence (-inf: invalid)
+    score_q: Tensor | None  # [C, B] posterior log probability (training)
+    valid: Tensor  # [C, B]
+    zseq: Tensor  # [C, B, S, n_max]
+    kl: Tensor  # [C] sum over latent steps of the beam-averaged KL(q || p)
+    targets: Tensor  # [A_t] batch indices
+    clique_of: Tensor  # [A_t]
+    slot_of: Tensor  # [A_t]
+    pair_dst: Tensor  # [E_c] target-local
+    pair_src: Tensor  # [E_c]
+    pair_clique: Tensor  # [E_c]
+
+
+class SIMMF(nn.Module):
+    """SIMMF (and its ablations / the ScePT-like baseline, by configuration). See the module docstring.
+
+    ``loss(batch, step)`` -> dict of scalar tensors (``total`` + components);
+    ``predict(batch, num_modes)`` -> :class:`Prediction`.
+    """
+
+    type_index: Tensor
+    dyn_of_type: Tensor
+    limits_of_type: Tensor
+    has_map_type: Tensor
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        cfg = config
+        e = cfg.encoder
+        self.type_codes = cfg.type_codes
+        nt = len(self.type_codes)
+        self.num_types = nt
+        lut = torch.full((max(int(t) for t in AgentType) + 1,), -1, dtype=torch.int64)
+        for i, c in enumerate(self.type_codes):
+            lut[c] = i
+        self.register_buffer("type_index", lut, persistent=False)
+        names = cfg.agent_types
+        dyn_ids = tuple(dyn.UNICYCLE if cfg.policy.dynamics[n] == "unicycle" else dyn.DOUBLE_INTEGRATOR for n in names)
+        self.register_buffer("dyn_of_type", torch.tensor(dyn_ids, dtype=torch.int64), persistent=False)
+        self.register_buffer(
+            "limits_of_type", torch.tensor([cfg.policy.control_limits[n] for n in names], dtype=torch.float32),
+            persistent=False,
+        )
+        map_types = [n for n in cfg.map.types if n in names]
+        self.register_buffer(
+            "has_map_type", torch.tensor([n in map_types for n in names], dtype=torch.bool), persistent=False
+        )
+        self.pos_scale, self.vel_scale = e.position_scale_m, e.velocity_scale_mps
+
+        self.node_enc = NodeHistoryEncoder(self.type_codes, dyn_ids, e.node_hidden, e.position_scale_m,
+                                           e.velocity_scale_mps, e.dropout)
+        self.edge_enc = EdgeHistoryEncoder(self.type_codes, len(EDGE_FEATURES), e.edge_hidden, e.position_scale_m,
+                                           e.velocity_scale_mps, e.dropout)
+        self.use_map = cfg.map.enabled and bool(map_types)
+        self.map_enc = (
+            MapEncoder(len(cfg.map.channels), e.map_conv_channels, e.map_hidden, e.dropout) if self.use_map else None
+        )
+        dims = ((e.map_hidden,) if self.use_map else ()) + (e.node_hidden, e.edge_hidden)
+        self.feature_dims = dims
+        self.attention = (
+            GlobalAttention(dims, nt, cfg.attention.hidden, cfg.attention.relative_values)  # type: ignore[arg-type]
+            if cfg.attention.enabled else None
+        )
+        x_dim = sum(dims) * (2 if self.attention is not None else 1) + nt + 1
+        self.x_dim = x_dim
+        k = cfg.latent.num_categories
+        hp = cfg.policy.hidden
+        pair_dim = 7 + 2 + nt
+        self.pair_dim = pair_dim
+        self.policy = ClosedLoopPolicy(x_dim, pair_dim, k, hp, cfg.policy.interaction_hidden, cfg.policy.mlp_hidden,
+                                       num_dynamics=2)
+        self.fut_enc = FutureEncoder(e.future_hidden, e.position_scale_m, e.velocity_scale_mps)
+        df = 2 * e.future_hidden
+        # potentials: static inputs (x_i; e_ij) and dynamic ones (h_i; h_i, h_j, rel_ij; + future for q)
+        self.prior = FactorPotentials(x_dim, hp, e.edge_hidden, 2 * hp + pair_dim, k, cfg.latent.potential_hidden)
+        self.posterior = FactorPotentials(x_dim, hp + df, e.edge_hidden, 2 * hp + pair_dim + 2 * df, k,
+                                          cfg.latent.potential_hidden)
+        self.generator: torch.Generator | None = None
+
+    # ------------------------------------------------------------------ bookkeeping
+    def parameter_counts(self) -> dict[str, int]:
+        """Trainable parameters per top-level sub-module and in total."""
+        out = {name: sum(p.numel() for p in m.parameters()) for name, m in self.named_children()}
+        out["total"] = sum(p.numel() for p in self.parameters())
+        return out
+
+    # ------------------------------------------------------------------ encoding
+    def encode(self, batch: CliqueBatch) -> tuple[Tensor, Tensor]:
+        """Static encodings ``x [A, Dx]`` of every batch agent and edge encodings ``[E, De]``."""
+        types = batch.types
+        tix = self.type_index[types]
+        if (tix < 0).any():
+            bad = sorted({int(t) for t in types[tix < 0].tolist()})
+            raise ValueError(f"batch field 'types' has agent type codes {bad} the model was not configured for")
+        a = batch.num_agents
+        h_enc = self.node_enc(batch.hist, batch.hist_len, types)
+        pair = self.edge_enc.pair_index(types[batch.edge_dst], batch.edge_src_type, self.type_index)
+        e_edges = self.edge_enc(batch.edge_hist, batch.edge_len, pair)
+        e_enc = EdgeHistoryEncoder.aggregate(e_edges, batch.edge_dst, a)
+        has_map = batch.map_present & self.has_map_type[tix]
+        feats: list[Tensor] = []
+        if self.map_enc is not None:
+            m_enc = h_enc.new_zeros((a, self.map_enc.out_dim))
+            sel = torch.nonzero(has_map).reshape(-1)
+            if sel.numel() == a:
+                m_enc = self.map_enc(batch.maps)
+            elif sel.numel():
+                m_enc = m_enc.index_copy(0, sel, self.map_enc(batch.maps[sel]))
+            feats.append(m_enc)
+        feats += [h_enc, e_enc]
+        onehot = F.one_hot(tix, self.num_types).to(h_enc.dtype)
+        if self.attention is not None:
+            vel = self._world_vel(batch.hist[:, -1, 3:5], batch.heading0)
+            rel = relative_geometry(batch.pos0, batch.heading0, vel, batch.attn_dst, batch.attn_src, self.pos_scale,
+                                    self.vel_scale)
+            z, _ = self.attention(tuple(feats), onehot, rel, batch.attn_dst, batch.attn_src)
+        else:
+            z = torch.cat(feats, -1)
+        x = torch.cat([z, onehot, has_map[:, None].to(z.dtype)], -1)
+        return x, e_edges
+
+    @staticmethod
+    def _world_vel(v_local: Tensor, heading0: Tensor) -> Tensor:
+        c, s = torch.cos(heading0), torch.sin(heading0)
+        return torch.stack([c * v_local[..., 0] - s * v_local[..., 1], s * v_local[..., 0] + c * v_local[..., 1]], -1)
+
+    @staticmethod
+    def _world_pose(state: Tensor, pos0: Tensor, th0: Tensor, cs0: tuple[Tensor, Tensor] | None = None) -> tuple[
+            Tensor, Tensor, Tensor]:
+        """Agent-frame states ``[A, M, 5]`` -> common-frame (anchor-relative) position ``[A, M, 2]``,
+        heading ``[A, M]``, velocity ``[A, M, 2]``; ``cs0`` optionally holds ``cos, sin`` of ``th0`` ``[A, 1]``."""
+        c, s = cs0 if cs0 is not None else (torch.cos(th0)[:, None], torch.sin(th0)[:, None])
+        x, y = state[..., 0], state[..., 1]
+        pw = torch.stack([pos0[:, None, 0] + c * x - s * y, pos0[:, None, 1] + s * x + c * y], -1)
+        vx, vy = state[..., 3], state[..., 4]
+        vw = torch.stack([c * vx - s * vy, s * vx + c * vy], -1)
+        return pw, th0[:, None] + state[..., 2], vw
+
+    # ------------------------------------------------------------------ decoding
+    def _decode(self, batch: CliqueBatch, x_all: Tensor, e_edges: Tensor, width: int, num_random: int,
+                train: bool) -> Decoded:
+        cfg = self.config
+        dev = x_all.device
+        k = cfg.latent.num_categories
+        t_len, seg_len, n_seg = cfg.time.horizon_steps, cfg.steps_per_latent, cfg.num_latent_steps
+        dt = cfg.time.dt
+        targets = batch.target_index
+        at = targets.numel()
+        c = batch.num_cliques
+        nmax = int(batch.members.shape[1])
+        loc = torch.full((batch.num_agents,), -1, dtype=torch.int64, device=dev)
+        loc[targets] = torch.arange(at, device=dev)
+        clique_of = batch.agent_clique[targets]
+        slot_of = batch.agent_slot[targets]
+        ce = torch.nonzero((batch.edge_src >= 0) & (batch.agent_clique[batch.edge_dst] >= 0)).reshape(-1)
+        pd, ps = loc[batch.edge_dst[ce]], loc[batch.edge_src[ce]]
+        pc = clique_of[pd]
+        sd, ss = slot_of[pd], slot_of[ps]
+        e_c = e_edges[ce]
+        ec = ce.numel()
+
+        x = x_all[targets]
+        tix = self.type_index[batch.types[targets]]
+        dyn_t = self.dyn_of_type[tix]
+        lim_t = self.limits_of_type[tix]
+        sizes_t = batch.sizes[targets]
+        pos0, th0 = batch.pos0[targets], batch.heading0[targets]
+        cs0 = (torch.cos(th0)[:, None], torch.sin(th0)[:, None])
+        onehot_t = F.one_hot(tix, self.num_types).to(x.dtype)
+        src_static = torch.cat([sizes_t[ps] / 5.0, onehot_t[ps]], -1)  # [E_c, 2 + NT]
+
+        y_seg = None
+        if train:
+            y_steps = self.fut_enc(batch.fut[targets], batch.fut_mask[targets])
+            y_seg = self.fut_enc.segments(y_steps, seg_len, n_seg)  # [A_t, S, 2 Df]
+
+        h0, ctx = self.policy.initial_state(x)
+        pre_p = self.prior.prepare(x, e_c)
+        pre_q = self.posterior.prepare(x, e_c) if train else None
+        s0 = batch.hist[targets, -1].clone()
+        s0[:, :3] = 0.0  # the agent frame at t: position 0, heading 0
+        state = s0[:, None]  # [A_t, 1, 5]
+        speed = dyn.initial_speed(s0, dyn_t)[:, None]
+        h = h0[:, None]
+        traj = state.new_zeros((at, 1, 0, 5))
+        score_p = x.new_zeros((c, 1))
+        score_q = x.new_zeros((c, 1)) if train else None
+        zseq = torch.zeros((c, 1, 0, nmax), dtype=torch.int64, device=dev)
+        kl = x.new_zeros(c)
+        sizes_c = (batch.members >= 0).sum(1)
+
+        # clique groups: exact enumeration by size, or Gibbs
+        groups: list[tuple[Tensor, int, bool]] = []
+        for n in torch.unique(sizes_c).tolist():
+            idx = torch.nonzero(sizes_c == n).reshape(-1)
+            if k ** int(n) <= cfg.latent.max_enumeration:
+                groups.append((idx, int(n), True))
+        big = torch.nonzero(k ** sizes_c.to(torch.float64) > cfg.latent.max_enumeration).reshape(-1)
+        if big.numel():
+            groups.append((big, int(sizes_c[big].max()), False))
+        # place values of the enumeration order (agent 0 most significant); 0 for padding / Gibbs cliques
+        slots = torch.arange(nmax, device=dev)[None, :]
+        expo = (sizes_c[:, None] - 1 - slots).clamp(min=0)
+        exact_c = (k ** sizes_c.to(torch.float64) <= cfg.latent.max_enumeration)[:, None]
+        digit_pow = torch.where((slots < sizes_c[:, None]) & exact_c, k**expo, torch.zeros_like(expo))
+
+        for s in range(n_seg):
+            m = state.shape[1]
+            pw, thw, vw = self._world_pose(state, pos0, th0, cs0)
+            rel = relative_features(pw[pd], thw[pd], vw[pd], pw[ps], thw[ps], vw[ps], self.pos_scale, self.vel_scale)
+            pair_base = torch.cat([rel, src_static[:, None].expand(-1, m, -1)], -1)  # [E_c, M, Dp]
+            pair_dyn = torch.cat([h[pd], h[ps], pair_base], -1)  # [E_c, M, 2 H + Dp]
+            f_p, g_p = self.prior(pre_p[0], h, pre_p[1], pair_dyn)
+            tables_p = self._clique_tables(f_p, g_p, c, m, nmax, clique_of, slot_of, pc, sd, ss)
+            tables_q = None
+            if train:
+                assert y_seg is not None and pre_q is not None
+                ys = y_seg[:, s]
+                node_q = torch.cat([h, ys[:, None].expand(-1, m, -1)], -1)
+                pair_q = torch.cat([pair_dyn, ys[pd][:, None].expand(-1, m, -1), ys[ps][:, None].expand(-1, m, -1)], -1)
+                f_q, g_q = self.posterior(pre_q[0], node_q, pre_q[1], pair_q)
+                tables_q = self._clique_tables(f_q, g_q, c, m, nmax, clique_of, slot_of, pc, sd, ss)
+
+            b = width + num_random
+            chains = cfg.latent.gibbs_chains + (max(1, cfg.latent.gibbs_chains // 2) if train else 0)
+            qmax = max(k**n if exact else chains for _, n, exact in groups)
+            lp_all = x.new_full((c, m, qmax), NEG_INF)
+            lq_all = x.new_full((c, m, qmax), NEG_INF) if train else None
+            gibbs: tuple[Tensor, Tensor] | None = None  # (clique indices, sampled assignments [G, M, Q, n])
+            for gidx, n, exact in groups:
+                lp, lq, cand, klg = self._group_tables(gidx, n, exact, tables_p, tables_q, score_q, batch.members)
+                q = lp.shape[-1]
+                lp_all[gidx, :, :q] = lp  # in place: only the group's entries are written (autograd-safe)
+                if lq_all is not None and lq is not None:
+                    lq_all[gidx, :, :q] = lq
+                    kl = kl.index_add(0, gidx, klg)
+                if cand is not None:
+                    gibbs = (gidx, cand)
+            cum_p = (score_p[:, :, None] + lp_all).reshape(c, m * qmax)
+            cum_q = None
+            if lq_all is not None and score_q is not None:
+                cum_q = (score_q[:, :, None] + lq_all).reshape(c, m * qmax)
+            rank = cum_q if cum_q is not None else cum_p
+            prefix = zseq.reshape(c, m, -1)
+
+            z_of = functools.partial(self._candidate_z, digit_pow=digit_pow, k=k, nmax=nmax, gibbs=gibbs)
+            seq_of = functools.partial(self._candidate_seq, prefix=prefix, qmax=qmax, z_of=z_of)
+            idx, ok = select_beam_by(rank.detach(), seq_of, width, cfg.latent.min_hamming, num_random, self.generator)
+            parent, qi = idx // qmax, idx % qmax
+            neg = x.new_tensor(NEG_INF)
+            new_p = torch.where(ok, cum_p.gather(1, idx), neg)
+            new_q = torch.where(ok, cum_q.gather(1, idx), neg) if cum_q is not None else None
+            z_step = z_of(parent, qi)  # [C, B, n_max]
+
+            # reorder hypotheses by parent, append the new latents
+            par_a = parent[clique_of]  # [A_t, B]
+            state = torch.gather(state, 1, par_a[..., None].expand(-1, -1, 5))
+            speed = torch.gather(speed, 1, par_a)
+            h = torch.gather(h, 1, par_a[..., None].expand(-1, -1, h.shape[-1]))
+            traj = torch.gather(traj, 1, par_a[:, :, None, None].expand(-1, -1, traj.shape[2], 5))
+            zseq = torch.cat([torch.gather(zseq, 1, parent[:, :, None, None].expand(-1, -1, zseq.shape[2], nmax)),
+                              z_step[:, :, None]], 2)
+            score_p, score_q = new_p, new_q
+            z_a = z_step[clique_of, :, slot_of] if at else z_step.new_zeros((0, b))  # [A_t, B]
+            zoh = F.one_hot(z_a, k).to(x.dtype)
+
+            # roll the segment out
+            steps = range(s * seg_len, min((s + 1) * seg_len, t_len))
+            rows = at * b
+            dyn_r = dyn_t[:, None].expand(-1, b).reshape(rows)
+            lim_r = lim_t[:, None].expand(-1, b, -1).reshape(rows, 2)
+            ctx_r = ctx[:, None].expand(-1, b, -1).reshape(rows, -1)
+            pair_dst_rows = (pd[:, None] * b + torch.arange(b, device=dev)[None, :]).reshape(-1)
+            seg_states = []
+            for _ in steps:
+                pw, thw, vw = self._world_pose(state, pos0, th0, cs0)
+                rel = relative_features(pw[pd], thw[pd], vw[pd], pw[ps], thw[ps], vw[ps], self.pos_scale,
+                                        self.vel_scale)
+                pf = torch.cat([rel, src_static[:, None].expand(-1, b, -1)], -1).reshape(ec * b, self.pair_dim)
+                st_r = state.reshape(rows, 5)
+                sp_r = speed.reshape(rows)
+                ego = ego_features(st_r, sp_r, self.pos_scale, self.vel_scale)
+                raw, h_r = self.policy(h.reshape(rows, -1), ego, zoh.reshape(rows, k), ctx_r, pf, pair_dst_rows, dyn_r)
+                u = dyn.bound_controls(raw, lim_r)
+                st_r, sp_r = dyn.step(st_r, sp_r, u, dyn_r, dt)
+                state, speed, h = st_r.reshape(at, b, 5), sp_r.reshape(at, b), h_r.reshape(at, b, -1)
+                seg_states.append(state)
+            traj = torch.cat([traj, torch.stack(seg_states, 2)], 2)
+
+        valid = torch.isfinite(score_q if train and score_q is not None else score_p)
+        return Decoded(traj=traj, score_p=score_p, score_q=score_q, valid=valid, zseq=zseq, kl=kl, targets=targets,
+                       clique_of=clique_of, slot_of=slot_of, pair_dst=pd, pair_src=ps, pair_clique=pc)
+
+    @staticmethod
+    def _candidate_z(par: Tensor, qi: Tensor, digit_pow: Tensor, k: int, nmax: int,
+                     gibbs: tuple[Tensor, Tensor] | None) -> Tensor:
+        """Joint assignments ``[C, P, n_max]`` of candidates (parent ``par``, index ``qi``; ``[C, P]``): the
+        digits of ``qi`` in base K (place values ``digit_pow [C, n_max]``) for enumerated cliques, the stored
+        samples for the Gibbs cliques ``gibbs = (clique indices [G], samples [G, M, Q, n])``."""
+        pw = digit_pow[:, None, :]
+        z = torch.where(pw > 0, (qi[..., None] // pw.clamp(min=1)) % k, torch.zeros_like(pw))
+        if gibbs is not None:
+            g_idx, g_cand = gibbs
+            gq = qi[g_idx].clamp(max=g_cand.shape[2] - 1)
+            rows = torch.arange(g_idx.numel(), device=qi.device)[:, None]
+            zg = g_cand[rows, par[g_idx], gq]  # [G, P, n]
+            z[g_idx] = F.pad(zg, (0, nmax - zg.shape[-1]))
+        return z
+
+    @staticmethod
+    def _candidate_seq(top_i: Tensor, prefix: Tensor, qmax: int, z_of: Callable[[Tensor, Tensor], Tensor]) -> Tensor:
+        """Full latent sequences ``[C, P, D]`` of flat candidates ``top_i [C, P]`` (``parent * qmax + q``)."""
+        par, qi = top_i // qmax, top_i % qmax
+        rows = torch.arange(top_i.shape[0], device=top_i.device)[:, None]
+        return torch.cat([prefix[rows, par], z_of(par, qi)], -1)
+
+    @staticmethod
+    def _clique_tables(f: Tensor, g: Tensor, c: int, m: int, nmax: int, clique_of: Tensor, slot_of: Tensor,
+                       pc: Tensor, sd: Tensor, ss: Tensor) -> tuple[Tensor, Tensor]:
+        """Scatter per-agent ``f [A_t, M, K]`` and per-pair ``g [E_c, M, K, K]`` potentials into clique-padded
+        ``[C, M, n_max, K]`` and ``[C, M, n_max, n_max, K, K]`` (zeros for padding and the diagonal)."""
+        k = f.shape[-1]
+        node = f.new_zeros((c, m, nmax, k))
+        node = node.index_put((clique_of[:, None], torch.arange(m, device=f.device)[None, :], slot_of[:, None]), f)
+        edge = f.new_zeros((c, m, nmax, nmax, k, k))
+        if pc.numel():
+            edge = edge.index_put((pc[:, None], torch.arange(m, device=f.device)[None, :], sd[:, None], ss[:, None]), g)
+        return node, edge
+
+    def _group_tables(
+        self,
+        gidx: Tensor,
+        n: int,
+        exact: bool,
+        tables_p: tuple[Tensor, Tensor],
+        tables_q: tuple[Tensor, Tensor] | None,
+        score_q: Tensor | None,
+        members: Tensor,
+    ) -> tuple[Tensor, Tensor | None, Tensor | None, Tensor]:
+        """Normalised joint distributions of one latent step for the cliques ``gidx [G]`` (all of size ``n``;
+        or padded to ``n`` for Gibbs), for each of the ``M`` parent hypotheses.
+
+        Returns ``log p [G, M, Q]``, ``log q [G, M, Q]`` (training), the sampled assignments ``[G, M, Q, n]``
+        (Gibbs; None when exact: entry ``q`` is then assignment ``q`` in :func:`assignments` order) and the
+        parent-averaged ``KL(q || p)`` ``[G]``. Exact: ``Q = K**n``. Gibbs: ``Q`` sampled chains, duplicates
+        masked (``-inf``), distributions normalised over the distinct samples.
+        """
+        cfg = self.config.latent
+        k = cfg.num_categories
+        g = gidx.numel()
+        m = tables_p[0].shape[1]
+        node_p, edge_p = tables_p[0][gidx, :, :n], tables_p[1][gidx, :, :n, :n]
+        node_q = edge_q = None
+        if tables_q is not None:
+            node_q, edge_q = tables_q[0][gidx, :, :n], tables_q[1][gidx, :, :n, :n]
+        lq: Tensor | None = None
+        if exact:
+            lp = torch.log_softmax(enumerate_log_potentials(node_p, edge_p), -1)  # [G, M, Q]
+            cand = None
+            if node_q is not None and edge_q is not None:
+                lq = torch.log_softmax(enumerate_log_potentials(node_q, edge_q), -1)
+        else:
+            mask = (members[gidx, :n] >= 0)[:, None].expand(-1, m, -1).reshape(g * m, n)
+            fp, ep = node_p.reshape(g * m, n, k), edge_p.reshape(g * m, n, n, k, k)
+            chains = cfg.gibbs_chains
+            if node_q is not None and edge_q is not None:
+                fq, eq = node_q.reshape(g * m, n, k), edge_q.reshape(g * m, n, n, k, k)
+                z = torch.cat([gibbs_sample(fq, eq, mask, chains, cfg.gibbs_sweeps, self.generator),
+                               gibbs_sample(fp, ep, mask, max(1, chains // 2), cfg.gibbs_sweeps, self.generator)], 1)
+                keep = first_occurrence(z)
+                lq = restricted_log_probs(score_assignments(fq, eq, z), keep).reshape(g, m, -1)
+            else:
+                z = gibbs_sample(fp, ep, mask, chains, cfg.gibbs_sweeps, self.generator)
+                keep = first_occurrence(z)
+            lp = restricted_log_probs(score_assignments(fp, ep, z), keep).reshape(g, m, -1)
+            cand = z.reshape(g, m, -1, n)
+        kl = lp.new_zeros(g)
+        if lq is not None and score_q is not None:
+            w = torch.softmax(score_q[gidx].detach(), -1)
+            kl = (w * kl_categorical(lq, lp)).sum(-1)
+        return lp, lq, cand, kl
+
+    # ------------------------------------------------------------------ public API
+    def forward(self, batch: CliqueBatch, num_modes: int = 10) -> Prediction:
+        return self.predict(batch, num_modes)
+
+    def loss(self, batch: CliqueBatch, step: int = 0) -> dict[str, Tensor]:
+        """Training loss for ``batch`` at training ``step`` (drives the annealing schedules).
+
+        Returns ``total`` and its components ``matching`` (m), ``heading`` (rad), ``kl`` (nats),
+        ``collision`` and the applied weights ``kl_weight``, ``collision_weight``, plus the detached
+        diagnostic ``min_ade`` (m, best decoded mode per agent)."""
+        if batch.num_cliques == 0:
+            raise ValueError("loss: the batch has no cliques to predict")
+        cfg = self.config
+        lc = cfg.loss
+        x, e_edges = self.encode(batch)
+        width = cfg.latent.train_modes
+        dec = self._decode(batch, x, e_edges, width, cfg.latent.train_random_modes, train=True)
+        assert dec.score_q is not None
+        t = dec.targets
+        fut, fmask = batch.fut[t], batch.fut_mask[t]
+        has_fut = fmask.any(-1)
+        w = torch.softmax(dec.score_q, -1)  # [C, B]; invalid hypotheses -> 0
+        w = torch.where(dec.valid, w, torch.zeros_like(w))
+        ade = L.displacement_loss(dec.traj[..., :2], fut[..., :2], fmask)  # [A_t, B]
+        c = batch.num_cliques
+        b = ade.shape[1]
+        clique_ade = ade.new_zeros((c, b)).index_add(0, dec.clique_of, ade)
+        n_fut = has_fut.sum().clamp(min=1).to(ade.dtype)
+        matching = (w * clique_ade).sum() / n_fut
+        heading = ade.new_zeros(())
+        if lc.heading_weight > 0:
+            uni = (self.dyn_of_type[self.type_index[batch.types[t]]] == dyn.UNICYCLE).to(ade.dtype)
+            hl = L.heading_loss(dec.traj[..., 2], fut[..., 2], fmask) * uni[:, None]
+            heading = (w * ade.new_zeros((c, b)).index_add(0, dec.clique_of, hl)).sum() / n_fut
+        kl = dec.kl.mean()
+        collision = ade.new_zeros(())
+        upair = dec.pair_dst < dec.pair_src
+        if upair.any():
+            pi, pj = dec.pair_dst[upair], dec.pair_src[upair]
+            pos0, th0 = batch.pos0[t], batch.heading0[t]
+            tr = dec.traj
+            a_t, _, tl, _ = tr.shape
+            pw, thw, _ = self._world_pose(tr.reshape(a_t, b * tl, 5), pos0, th0)
+            pw, thw = pw.reshape(a_t, b, tl, 2), thw.reshape(a_t, b, tl)
+            sz = batch.sizes[t]
+            sdist = L.signed_distance(pw[pi], thw[pi], sz[pi][:, None, None], pw[pj], thw[pj], sz[pj][:, None, None])
+            pen = L.collision_penalty(sdist, lc.collision_alpha, lc.collision_margin_m).mean(-1)  # [Pu, B]
+            collision = (w.detach()[dec.pair_clique[upair]] * pen).sum() / max(a_t, 1)
+        kl_w = lc.kl.value(step)
+        col_w = lc.collision.value(step)
+        total = lc.trajectory_weight * matching + lc.heading_weight * heading + kl_w * kl + col_w * collision
+        with torch.no_grad():
+            best = torch.where(dec.valid[dec.clique_of], ade, torch.full_like(ade, float("inf"))).min(-1).values
+            min_ade = (best * has_fut).sum() / n_fut
+        return {
+            "total": total,
+            "matching": matching,
+            "heading": heading,
+            "kl": kl,
+            "collision": collision,
+            "kl_weight": ade.new_tensor(kl_w),
+            "collision_weight": ade.new_tensor(col_w),
+            "min_ade": min_ade,
+        }
+
+    def _empty_prediction(self, batch: CliqueBatch, num_modes: int) -> Prediction:
+        dev = batch.device
+        t, s = self.config.time.horizon_steps, self.config.num_latent_steps
+        z = torch.zeros(0, dtype=torch.int64, device=dev)
+        return Prediction(
+            trajectories=torch.zeros((0, num_modes, t, 2), dtype=torch.float64, device=dev),
+            headings=torch.zeros((0, num_modes, t), device=dev),
+            probabilities=torch.zeros((0, num_modes), device=dev),
+            mode_valid=torch.zeros((0, num_modes), dtype=torch.bool, device=dev),
+            latents=torch.zeros((0, num_modes, s), dtype=torch.int64, device=dev),
+            clique=z, clique_label=z, scene_index=z, timestep=z, scene_agent=z, agent_ids=[], scene_ids=[],
+        )
+
+    @torch.no_grad()
+    def predict(self, batch: CliqueBatch, num_modes: int = 10) -> Prediction:
+        """The ``num_modes`` most likely joint latent sequences per clique (beam search over latent steps,
+        Hamming-diverse) decoded to world-frame trajectories, with probabilities normalised over the
+        returned set (see :class:`Prediction`)."""
+        if num_modes < 1:
+            raise ValueError(f"predict: num_modes must be >= 1, got {num_modes}")
+        cfg = self.config
+        if batch.num_cliques == 0:
+            return self._empty_prediction(batch, num_modes)
+        x, e_edges = self.encode(batch)
+        width = max(num_modes, cfg.latent.beam_width)
+        dec = self._decode(batch, x, e_edges, width, 0, train=False)
+        score = dec.score_p  # [C, B]
+        order = torch.argsort(score, dim=1, descending=True, stable=True)[:, :num_modes]
+        top = score.gather(1, order)
+        nm = order.shape[1]
+        valid = torch.isfinite(top)
+        prob = torch.softmax(top, -1)
+        prob = torch.where(valid, prob, torch.zeros_like(prob))
+        t = dec.targets
+        cl = dec.clique_of
+        o_a = order[cl]  # [A_t, N]
+        traj = torch.gather(dec.traj, 1, o_a[:, :, None, None].expand(-1, -1, dec.traj.shape[2], 5))
+        pos0, th0 = batch.pos0[t], batch.heading0[t]
+        c, s = torch.cos(th0)[:, None, None], torch.sin(th0)[:, None, None]
+        lx, ly = traj[..., 0], traj[..., 1]
+        anchor = batch.anchor[batch.agent_item[t]]  # [A_t, 2] float64
+        wx = (pos0[:, 0, None, None] + c * lx - s * ly).double() + anchor[:, 0, None, None]
+        wy = (pos0[:, 1, None, None] + s * lx + c * ly).double() + anchor[:, 1, None, None]
+        heading = L.wrap_angle(th0[:, None, None] + traj[..., 2])
+        lat = torch.gather(dec.zseq, 1, order[:, :, None, None].expand(-1, -1, dec.zseq.shape[2], dec.zseq.shape[3]))
+        lat_a = lat[cl, :, :, dec.slot_of] if t.numel() else lat.new_zeros((0, nm, dec.zseq.shape[2]))
+        if nm < num_modes:  # fewer hypotheses than asked (tiny K**n without temporal latents)
+            pad = num_modes - nm
+            wx = torch.cat([wx, wx[:, :1].expand(-1, pad, -1)], 1)
+            wy = torch.cat([wy, wy[:, :1].expand(-1, pad, -1)], 1)
+            heading = torch.cat([heading, heading[:, :1].expand(-1, pad, -1)], 1)
+            lat_a = torch.cat([lat_a, lat_a[:, :1].expand(-1, pad, -1)], 1)
+            prob = torch.cat([prob, prob.new_zeros((prob.shape[0], pad))], 1)
+            valid = torch.cat([valid, valid.new_zeros((valid.shape[0], pad))], 1)
+        item = batch.agent_item[t]
+        return Prediction(
+            trajectories=torch.stack([wx, wy], -1),
+            headings=heading,
+            probabilities=prob[cl],
+            mode_valid=valid[cl],
+            latents=lat_a,
+            clique=cl,
+            clique_label=batch.clique_label[cl],
+            scene_index=batch.item_source[item],
+            timestep=batch.item_t[item],
+            scene_agent=batch.scene_agent[t],
+            agent_ids=[batch.agent_ids[i] for i in t.tolist()],
+            scene_ids=[batch.scene_ids[i] for i in item.tolist()],
+        )

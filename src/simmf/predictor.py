@@ -1,0 +1,131 @@
+"""The online API: load a trained model once, then predict scene snapshots.
+
+>>> p = Predictor.from_checkpoint("model.ckpt")          # doctest: +SKIP
+>>> out = p.predict(scene)                               # doctest: +SKIP   (last timestep)
+>>> out.trajectories.shape                               # doctest: +SKIP   [A, K, T, 2], world frame, m
+
+A snapshot is an ordinary :class:`~simmf.scene.Scene` whose last timestep (or ``t``) is "now": agents
+that appeared recently (partial histories) or disappeared (not valid at ``t``) are handled by the
+validity masks; only agents valid at ``t`` are predicted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from simmf.cliques.config import CliqueConfig
+from simmf.cliques.former import CliqueFormer
+from simmf.model.batch import build_clique_batch
+from simmf.model.simmf import SIMMF
+from simmf.scene.scene import Scene
+from simmf.training.checkpoint import load_checkpoint
+
+
+@dataclasses.dataclass
+class OnlinePrediction:
+    """Joint multimodal forecast of the agents valid at ``t`` (``A`` agents, ``K`` modes, ``T`` steps).
+
+    ``trajectories [A, K, T, 2]`` world x, y (m); ``headings [A, K, T]`` (rad); ``probabilities [A, K]``
+    (sum to 1 per agent; mode ``k`` of all agents of one clique is one joint world with one
+    probability); ``clique_ids [A]``; ``dt`` (s) between steps; ``timings`` in seconds.
+    """
+
+    scene_id: str
+    t: int
+    agent_ids: list[str]
+    agent_index: NDArray[np.int64]
+    trajectories: NDArray[np.float64]
+    headings: NDArray[np.float64]
+    probabilities: NDArray[np.float64]
+    clique_ids: NDArray[np.int64]
+    dt: float
+    timings: dict[str, float]
+
+    def for_agent(self, agent_id: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(trajectories [K, T, 2], probabilities [K])`` of one agent."""
+        try:
+            i = self.agent_ids.index(agent_id)
+        except ValueError:
+            raise KeyError(f"agent {agent_id!r} was not predicted at t={self.t} (not valid then?)") from None
+        return self.trajectories[i], self.probabilities[i]
+
+    def most_likely(self) -> NDArray[np.float64]:
+        """``[A, T, 2]``: each agent's trajectory in its clique's most likely joint mode."""
+        k = np.argmax(self.probabilities, axis=1)
+        return self.trajectories[np.arange(len(k)), k]
+
+
+class Predictor:
+    """A model plus its clique former, ready for repeated low-latency calls."""
+
+    def __init__(self, model: SIMMF, clique_config: CliqueConfig, num_modes: int = 10,
+                 device: str | torch.device = "cpu") -> None:
+        self.model = model.to(device).eval()
+        self.former = CliqueFormer(clique_config)
+        self.num_modes = num_modes
+        self.device = torch.device(device)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike[str], num_modes: int = 10,
+                        device: str | torch.device = "cpu") -> Predictor:
+        """Load a training checkpoint (clear error when truncated or of another version)."""
+        model, meta = load_checkpoint(path)
+        tc: dict[str, Any] = meta["train_config"]
+        cc = CliqueConfig.preset(tc.get("cliques", "simmf"), **tc.get("clique_overrides", {}))
+        return cls(model, cc, num_modes, device)
+
+    @classmethod
+    def pretrained(cls, num_modes: int = 10) -> Predictor:
+        """The small model for the synthetic world shipped inside the package."""
+        from importlib.resources import files
+
+        path = files("simmf") / "resources" / "synthetic_simmf.ckpt"
+        if not path.is_file():
+            raise FileNotFoundError("this simmf installation has no bundled pretrained model "
+                                    "(resources/synthetic_simmf.ckpt); train one with `simmf train`")
+        return cls.from_checkpoint(str(path), num_modes)
+
+    @property
+    def history_steps(self) -> int:
+        return int(self.model.config.time.history_frames)
+
+    @property
+    def horizon_steps(self) -> int:
+        return int(self.model.config.time.horizon_steps)
+
+    def predict(self, scene: Scene, t: int | None = None) -> OnlinePrediction:
+        """Forecast every agent valid at ``t`` (default: the last timestep of the snapshot)."""
+        t = scene.num_timesteps - 1 if t is None else int(t)
+        if not 0 <= t < scene.num_timesteps:
+            raise IndexError(f"t={t} outside the snapshot's {scene.num_timesteps} timesteps")
+        if abs(scene.dt - self.model.config.time.dt) > 1e-6:
+            raise ValueError(f"scene dt {scene.dt} s differs from the model's dt {self.model.config.time.dt} s; "
+                             f"resample the scene first")
+        t0 = time.perf_counter()
+        ids = self.former.form(scene, t).clique_ids
+        t1 = time.perf_counter()
+        if not (ids >= 0).any():
+            empty = np.zeros((0, self.num_modes, self.horizon_steps, 2))
+            return OnlinePrediction(scene.scene_id, t, [], np.zeros(0, np.int64), empty, empty[..., 0],
+                                    np.zeros((0, self.num_modes)), np.zeros(0, np.int64), scene.dt,
+                                    {"cliques_s": t1 - t0, "batch_s": 0.0, "model_s": 0.0})
+        batch = build_clique_batch(scene, t, ids, self.model.config).to(self.device)
+        t2 = time.perf_counter()
+        with torch.inference_mode():
+            p = self.model.predict(batch, self.num_modes)
+        t3 = time.perf_counter()
+        prob = np.where(p.mode_valid.cpu().numpy(), p.probabilities.double().cpu().numpy(), 0.0)
+        idx = p.scene_agent.cpu().numpy().astype(np.int64)
+        return OnlinePrediction(
+            scene_id=scene.scene_id, t=t, agent_ids=[str(scene.agent_ids[i]) for i in idx], agent_index=idx,
+            trajectories=p.trajectories.double().cpu().numpy(), headings=p.headings.double().cpu().numpy(),
+            probabilities=prob, clique_ids=p.clique_label.cpu().numpy().astype(np.int64), dt=scene.dt,
+            timings={"cliques_s": t1 - t0, "batch_s": t2 - t1, "model_s": t3 - t2},
+        )

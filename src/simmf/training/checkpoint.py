@@ -1,0 +1,80 @@
+"""Checkpoints: written atomically (temp file + rename), carrying the train/model configs and the
+versions of simmf and torch; loading checks the format and gives one clear error for a truncated file
+or a checkpoint of another format version."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
+
+CHECKPOINT_FORMAT = "simmf-checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, truncated, or from an incompatible format version."""
+
+
+class AtomicCheckpointIO(TorchCheckpointIO):
+    """Lightning checkpoint IO that never leaves a half-written file under the final name."""
+
+    def save_checkpoint(self, checkpoint: dict[str, Any], path: Any, storage_options: Any | None = None) -> None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        torch.save(checkpoint, tmp)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+
+
+def checkpoint_metadata(train_config: dict[str, Any], model_config: dict[str, Any]) -> dict[str, Any]:
+    from simmf import __version__
+
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "format_version": CHECKPOINT_VERSION,
+        "simmf_version": __version__,
+        "torch_version": str(torch.__version__),
+        "train_config": train_config,
+        "model_config": model_config,
+    }
+
+
+def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Load a checkpoint dict (on CPU) after checking that it is a complete simmf checkpoint."""
+    p = Path(path)
+    if not p.is_file():
+        raise CheckpointError(f"{p}: checkpoint not found")
+    try:
+        ckpt = torch.load(p, map_location="cpu", weights_only=True)  # no arbitrary code from a checkpoint
+    except Exception as e:  # torch raises several types for truncated zips / pickles
+        raise CheckpointError(f"{p}: unreadable or truncated checkpoint ({type(e).__name__}: {e})") from None
+    meta = ckpt.get("simmf") if isinstance(ckpt, dict) else None
+    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{p}: not a simmf checkpoint (no 'simmf' metadata)")
+    if meta.get("format_version") != CHECKPOINT_VERSION:
+        raise CheckpointError(f"{p}: checkpoint format version {meta.get('format_version')!r} (simmf "
+                              f"{meta.get('simmf_version')}); this simmf reads version {CHECKPOINT_VERSION}")
+    return ckpt
+
+
+def load_checkpoint(path: str | os.PathLike[str]) -> tuple[Any, dict[str, Any]]:
+    """``(SIMMF model in eval mode, simmf metadata)`` from a training checkpoint."""
+    from simmf.model.config import from_dict
+    from simmf.model.simmf import SIMMF
+
+    ckpt = read_checkpoint(path)
+    meta = ckpt["simmf"]
+    model = SIMMF(from_dict(meta["model_config"]))
+    state = {k.removeprefix("model."): v for k, v in ckpt["state_dict"].items() if k.startswith("model.")}
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as e:
+        raise CheckpointError(f"{path}: weights do not match the stored model config ({e})") from None
+    model.eval()
+    return model, meta

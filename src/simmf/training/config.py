@@ -1,0 +1,175 @@
+"""Training configuration: a typed :class:`TrainConfig`, loaded from a YAML preset (``configs/train``)
+plus ``key=value`` overrides from the command line, validated once.
+
+Unknown keys and values of the wrong type raise :class:`~simmf.model.config.ConfigError` naming the
+field. The model itself is configured by name (``model: simmf | wo_T | wo_A | scept`` or a YAML
+path) plus ``model_overrides``; the clique former by ``cliques`` (a
+:meth:`~simmf.cliques.config.CliqueConfig.preset` name) plus ``clique_overrides``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from simmf.cliques.config import CliqueConfig
+from simmf.model import config as model_config_io
+from simmf.model.config import ConfigError, ModelConfig, load_model_config
+
+T = TypeVar("T")
+
+
+def build_dataclass(cls: type[T], data: Mapping[str, Any], path: str, what: str = "train config") -> T:
+    """Typed construction with the model config's converter (unknown keys / wrong types -> ConfigError)."""
+    try:
+        return model_config_io._build(cls, data, path)
+    except ConfigError as e:
+        raise ConfigError(str(e).replace("model config", what, 1)) from None
+
+
+def expand_dotted(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    try:
+        return model_config_io._expand_dotted(overrides)
+    except ConfigError as e:
+        raise ConfigError(str(e).replace("model config", "train config", 1)) from None
+
+
+@dataclasses.dataclass
+class DataConfig:
+    """Where samples come from. A sample is one (scene, timestep) with all its cliques as targets."""
+
+    root: str = ""
+    train_split: str = "train"
+    val_split: str = "val"
+    sample_stride: int = 2  # timesteps between consecutive samples of a scene
+    max_train_samples: int | None = None
+    max_val_samples: int | None = 128
+    batch_size: int = 8  # samples per batch
+    num_workers: int = 0
+    scene_cache_size: int = 16  # scenes kept in memory per worker (larger datasets stream from disk)
+
+
+@dataclasses.dataclass
+class OptimConfig:
+    lr: float = 3e-3
+    weight_decay: float = 0.0
+    lr_decay_per_epoch: float = 0.95
+    grad_clip_norm: float = 1.0
+
+
+@dataclasses.dataclass
+class TrainerConfig:
+    max_epochs: int = 10
+    max_steps: int = -1
+    max_time_s: float | None = None  # wall-clock budget; training stops cleanly (checkpoint kept)
+    accelerator: str = "cpu"
+    devices: int = 1
+    strategy: str = "auto"  # "ddp" for multi-GPU / multi-node (gloo on CPU)
+    num_nodes: int = 1
+    precision: str = "32-true"
+    log_every_n_steps: int = 10
+    check_val_every_n_epoch: int = 1
+    progress: bool = True
+    seed: int = 0
+    deterministic: bool = False
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    name: str = "simmf"
+    model: str = "simmf"
+    model_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
+    cliques: str = "simmf"
+    clique_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
+    data: DataConfig = dataclasses.field(default_factory=DataConfig)
+    optim: OptimConfig = dataclasses.field(default_factory=OptimConfig)
+    trainer: TrainerConfig = dataclasses.field(default_factory=TrainerConfig)
+    out_dir: str = "runs/train"
+    resume: bool = True
+
+    def __post_init__(self) -> None:
+        def need(cond: bool, field: str, msg: str) -> None:
+            if not cond:
+                raise ConfigError(f"train config field '{field}': {msg}")
+
+        need(self.data.sample_stride >= 1, "data.sample_stride", "must be >= 1")
+        need(self.data.batch_size >= 1, "data.batch_size", "must be >= 1")
+        need(self.data.num_workers >= 0, "data.num_workers", "must be >= 0")
+        need(self.optim.lr > 0, "optim.lr", "must be > 0")
+        need(0 < self.optim.lr_decay_per_epoch <= 1, "optim.lr_decay_per_epoch", "must be in (0, 1]")
+        need(self.trainer.max_epochs >= 1 or self.trainer.max_steps > 0, "trainer.max_epochs", "must be >= 1")
+        need(self.trainer.devices >= 1, "trainer.devices", "must be >= 1")
+        need(self.trainer.max_time_s is None or self.trainer.max_time_s > 0, "trainer.max_time_s", "must be > 0")
+
+    def model_config(self) -> ModelConfig:
+        return load_model_config(self.model, self.model_overrides)
+
+    def clique_config(self) -> CliqueConfig:
+        return CliqueConfig.preset(self.cliques, **self.clique_overrides)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def train_preset_dir() -> Path:
+    """``configs/train`` at the repository root."""
+    return Path(__file__).resolve().parents[3] / "configs" / "train"
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``["trainer.max_epochs=3", "model_overrides.latent.num_categories=4"]`` -> nested dict (YAML values)."""
+    out: dict[str, Any] = {}
+    for it in items:
+        if "=" not in it:
+            raise ConfigError(f"override {it!r}: expected key=value")
+        k, v = it.split("=", 1)
+        try:
+            out[k.strip()] = yaml.safe_load(v)
+        except yaml.YAMLError as e:
+            raise ConfigError(f"override {it!r}: value is not valid YAML ({e})") from None
+    return expand_dotted(out)
+
+
+def _merge(dst: dict[str, Any], src: Mapping[str, Any]) -> None:
+    for k, v in src.items():
+        if isinstance(v, Mapping) and isinstance(dst.get(k), dict) and k not in ("model_overrides", "clique_overrides"):
+            _merge(dst[k], v)
+        elif isinstance(v, Mapping) and isinstance(dst.get(k), dict):
+            dst[k] = {**dst[k], **copy.deepcopy(dict(v))}
+        else:
+            dst[k] = copy.deepcopy(v)
+
+
+def load_train_config(preset: str | Path = "synthetic", overrides: Mapping[str, Any] | Sequence[str] | None = None
+                      ) -> TrainConfig:
+    """Load ``configs/train/<preset>.yaml`` (or a YAML path), apply overrides, validate."""
+    p = Path(preset)
+    if p.suffix not in (".yaml", ".yml"):
+        p = train_preset_dir() / f"{preset}.yaml"
+        if not p.exists():
+            known = sorted(q.stem for q in train_preset_dir().glob("*.yaml"))
+            raise ConfigError(f"unknown train preset {str(preset)!r}; known {known} (or pass a .yaml path)")
+    if not p.exists():
+        raise ConfigError(f"train config file {p} does not exist")
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise ConfigError(f"train config {p}: invalid YAML ({e})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"train config {p}: top level must be a mapping")
+    if overrides:
+        ov = parse_overrides(overrides) if isinstance(overrides, Sequence) else expand_dotted(overrides)
+        _merge(data, ov)
+    cfg = build_dataclass(TrainConfig, data, "", what="train config")
+    cfg.model_config()  # validate the model part now, not at the first batch
+    cfg.clique_config()
+    return cfg
+
+
+def train_config_from_dict(data: Mapping[str, Any]) -> TrainConfig:
+    return build_dataclass(TrainConfig, dict(data), "", what="train config")

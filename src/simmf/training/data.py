@@ -1,0 +1,124 @@
+"""Samples for training and evaluation: one sample is a (scene, timestep) of a dataset directory with
+all its cliques as prediction targets.
+
+:class:`SampleIndex` enumerates the samples (timesteps with a full history window behind them and at
+least one agent with future ground truth); :class:`CliqueSampleDataset` turns a sample into a
+:class:`~simmf.model.batch.CliqueBatch` inside a DataLoader worker: it loads the scene from the cache
+(a small per-worker LRU, so datasets larger than RAM stream from disk), forms the semantic cliques at
+that timestep (states at ``t`` only — no future information) and builds the batch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import OrderedDict
+from collections.abc import Sequence
+
+import numpy as np
+from torch.utils.data import DataLoader, Dataset
+
+from simmf.cliques.config import CliqueConfig
+from simmf.cliques.former import CliqueFormer
+from simmf.model.batch import CliqueBatch, build_clique_batch, collate_batches
+from simmf.model.config import ModelConfig
+from simmf.scene.scene import Scene
+from simmf.sources.dataset_dir import DatasetDir
+
+
+@dataclasses.dataclass(frozen=True)
+class Sample:
+    scene_id: str
+    t: int
+
+
+class SampleIndex:
+    """All (scene, timestep) samples of one split.
+
+    ``t`` runs from ``history_steps - 1`` (a full history window fits) to the last timestep with at
+    least ``min_future_steps`` of future, every ``stride`` steps; a sample is kept when some agent is
+    valid at ``t`` and has future ground truth.
+    """
+
+    def __init__(self, ds: DatasetDir, split: str, history_steps: int, horizon_steps: int, stride: int = 2,
+                 min_future_steps: int = 1, max_samples: int | None = None, seed: int = 0) -> None:
+        self.split = split
+        samples: list[Sample] = []
+        for sid in ds.scene_ids(split):
+            sc = ds.load(split, sid)
+            t_last = sc.num_timesteps - 1 - min_future_steps
+            for t in range(history_steps - 1, t_last + 1, stride):
+                fut = sc.valid[:, t + 1:t + 1 + horizon_steps].any(axis=1)
+                if (sc.valid[:, t] & fut).any():
+                    samples.append(Sample(sid, t))
+        if max_samples is not None and len(samples) > max_samples:
+            rng = np.random.default_rng(seed)
+            keep = np.sort(rng.choice(len(samples), size=max_samples, replace=False))
+            samples = [samples[i] for i in keep]
+        self.samples = samples
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+
+class CliqueSampleDataset(Dataset[CliqueBatch]):
+    """Map-style dataset of :class:`CliqueBatch` es, one per sample (see module docstring)."""
+
+    def __init__(self, root: str, split: str, model_config: ModelConfig, clique_config: CliqueConfig,
+                 stride: int = 2, max_samples: int | None = None, scene_cache_size: int = 16, seed: int = 0) -> None:
+        self.root = root
+        self.split = split
+        self.model_config = model_config
+        self.clique_config = clique_config
+        self.scene_cache_size = scene_cache_size
+        ds = DatasetDir(root)
+        tm = model_config.time
+        self.index = SampleIndex(ds, split, tm.history_frames, tm.horizon_steps, stride, 1, max_samples, seed)
+        if len(self.index) == 0:
+            raise ValueError(f"{root}: split {split!r} has no samples with a {tm.history_frames}-step history and "
+                             f"future ground truth (no valid agents?)")
+        self._ds: DatasetDir | None = None
+        self._scenes: OrderedDict[str, Scene] = OrderedDict()
+        self._former = CliqueFormer(clique_config)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def scene(self, scene_id: str) -> Scene:
+        if self._ds is None:  # opened lazily: each worker process has its own reader and map cache
+            self._ds = DatasetDir(self.root)
+        if scene_id in self._scenes:
+            self._scenes.move_to_end(scene_id)
+            return self._scenes[scene_id]
+        sc = self._ds.load(self.split, scene_id)
+        self._scenes[scene_id] = sc
+        while len(self._scenes) > self.scene_cache_size:
+            self._scenes.popitem(last=False)
+        return sc
+
+    def cliques(self, scene: Scene, t: int) -> np.ndarray:
+        return self._former.form(scene, t).clique_ids
+
+    def __getitem__(self, i: int) -> CliqueBatch:
+        s = self.index.samples[i]
+        sc = self.scene(s.scene_id)
+        return build_clique_batch(sc, s.t, self.cliques(sc, s.t), self.model_config)
+
+    def __getstate__(self) -> dict[str, object]:  # workers start with empty caches
+        d = dict(self.__dict__)
+        d["_ds"] = None
+        d["_scenes"] = OrderedDict()
+        return d
+
+
+def collate(items: Sequence[CliqueBatch]) -> CliqueBatch:
+    return collate_batches(list(items))
+
+
+def make_loader(dataset: CliqueSampleDataset, batch_size: int, shuffle: bool, num_workers: int,
+                seed: int = 0) -> DataLoader[CliqueBatch]:
+    import torch
+
+    g = torch.Generator()
+    g.manual_seed(seed)
+    return DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, num_workers=num_workers, collate_fn=collate,
+                      persistent_workers=num_workers > 0, generator=g)

@@ -1,0 +1,125 @@
+"""``train(config)``: one command from a :class:`~simmf.training.config.TrainConfig` to checkpoints.
+
+Output directory layout (``config.out_dir``)::
+
+    config.yaml            the resolved configuration
+    checkpoints/last.ckpt  written atomically at every epoch end (and when a time budget stops training)
+    checkpoints/best.ckpt  lowest validation loss
+    logs/                  CSV logs (metrics.csv) and, when tensorboard is installed, TensorBoard events
+
+With ``resume: true`` (default) a run whose ``last.ckpt`` exists continues from it, so an interrupted
+training loses at most the work since the last checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import shutil
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import yaml
+from lightning.pytorch.callbacks import ModelCheckpoint, TQDMProgressBar
+from lightning.pytorch.loggers import CSVLogger
+
+from simmf.sources.dataset_dir import DatasetDir
+from simmf.training.checkpoint import AtomicCheckpointIO, read_checkpoint
+from simmf.training.config import TrainConfig
+from simmf.training.data import CliqueSampleDataset, make_loader
+from simmf.training.module import SIMMFModule
+
+
+@dataclasses.dataclass
+class TrainResult:
+    out_dir: Path
+    last_checkpoint: Path
+    best_checkpoint: Path | None
+    epochs: int
+    steps: int
+    wall_time_s: float
+    train_samples: int
+    val_samples: int
+    metrics: dict[str, float]
+
+
+def train(cfg: TrainConfig) -> TrainResult:
+    """Train ``cfg`` (see module docstring). Raises ``ValueError`` for an empty or missing dataset."""
+    import time
+
+    if not cfg.data.root:
+        raise ValueError("train config field 'data.root': a dataset directory is required")
+    DatasetDir(cfg.data.root)  # clear error for a missing / non-dataset path
+    L.seed_everything(cfg.trainer.seed, workers=True, verbose=False)
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+    mcfg, ccfg = cfg.model_config(), cfg.clique_config()
+    d = cfg.data
+    train_ds = CliqueSampleDataset(d.root, d.train_split, mcfg, ccfg, d.sample_stride, d.max_train_samples,
+                                   d.scene_cache_size, cfg.trainer.seed)
+    val_ds = None
+    if d.val_split and d.val_split in DatasetDir(d.root).splits:
+        val_ds = CliqueSampleDataset(d.root, d.val_split, mcfg, ccfg, d.sample_stride, d.max_val_samples,
+                                     d.scene_cache_size, cfg.trainer.seed)
+    train_dl = make_loader(train_ds, d.batch_size, True, d.num_workers, cfg.trainer.seed)
+    val_dl = make_loader(val_ds, d.batch_size, False, d.num_workers) if val_ds is not None else None
+
+    ckpt_dir = out / "checkpoints"
+    last_cb = ModelCheckpoint(dirpath=ckpt_dir, filename="last", save_top_k=1, every_n_epochs=1,
+                              save_on_train_epoch_end=True, enable_version_counter=False)
+    callbacks: list[Any] = [last_cb]
+    best_cb = None
+    if val_dl is not None:
+        best_cb = ModelCheckpoint(dirpath=ckpt_dir, filename="best", monitor="val/loss", mode="min", save_top_k=1,
+                                  enable_version_counter=False)
+        callbacks.append(best_cb)
+    if cfg.trainer.progress:
+        callbacks.append(TQDMProgressBar(refresh_rate=1))
+    loggers: list[Any] = [CSVLogger(out / "logs", name="", version="")]
+    try:
+        import tensorboard  # noqa: F401
+        from lightning.pytorch.loggers import TensorBoardLogger
+
+        loggers.append(TensorBoardLogger(out / "logs", name="", version="tb"))
+    except ImportError:
+        pass
+    tc = cfg.trainer
+    # per-type encoders / edge LSTMs are unused by batches without that type: DDP must allow it
+    strategy = "ddp_find_unused_parameters_true" if tc.strategy == "ddp" else tc.strategy
+    trainer = L.Trainer(
+        accelerator=tc.accelerator, devices=tc.devices, strategy=strategy, num_nodes=tc.num_nodes,
+        precision=tc.precision,  # type: ignore[arg-type]
+        max_epochs=tc.max_epochs, max_steps=tc.max_steps,
+        max_time=datetime.timedelta(seconds=tc.max_time_s) if tc.max_time_s else None,
+        log_every_n_steps=tc.log_every_n_steps, check_val_every_n_epoch=tc.check_val_every_n_epoch,
+        gradient_clip_val=cfg.optim.grad_clip_norm or None, callbacks=callbacks, logger=loggers,
+        plugins=[AtomicCheckpointIO()], enable_progress_bar=tc.progress, enable_model_summary=False,
+        deterministic=tc.deterministic, default_root_dir=str(out), num_sanity_val_steps=0,
+    )
+    module = SIMMFModule(cfg.to_dict())
+    last = ckpt_dir / "last.ckpt"
+    resume_from = None
+    if cfg.resume and last.exists():
+        read_checkpoint(last)  # clear error for a truncated / foreign checkpoint before Lightning touches it
+        resume_from = str(last)
+    t0 = time.perf_counter()
+    trainer.fit(module, train_dl, val_dl, ckpt_path=resume_from)
+    wall = time.perf_counter() - t0
+    if trainer.is_global_zero and not last.exists():  # e.g. stopped by max_time before an epoch ended
+        trainer.save_checkpoint(last)
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if getattr(v, "numel", lambda: 1)() == 1}
+    best = Path(best_cb.best_model_path) if best_cb is not None and best_cb.best_model_path else None
+    return TrainResult(out, last, best, trainer.current_epoch, trainer.global_step, wall, len(train_ds),
+                       len(val_ds) if val_ds is not None else 0, metrics)
+
+
+def copy_checkpoint(src: str | Path, dst: str | Path) -> Path:
+    """Copy a checkpoint atomically (used to ship / export models)."""
+    dst = Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    shutil.copyfile(src, tmp)
+    tmp.replace(dst)
+    return dst

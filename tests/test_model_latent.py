@@ -1,0 +1,144 @@
+"""Joint latents: enumerated tables against a brute-force product of potentials, Gibbs sampling against
+the exact joint (statistical, fixed seed), beam selection against a plain-Python greedy reference."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import torch
+
+from simmf.model.latent import (
+    assignments,
+    enumerate_log_potentials,
+    first_occurrence,
+    gibbs_sample,
+    kl_categorical,
+    restricted_log_probs,
+    score_assignments,
+    select_beam,
+)
+
+
+def brute_force(node: torch.Tensor, edge: torch.Tensor) -> torch.Tensor:
+    """``log prod_i phi_i(z_i) prod_{i != j} phi_ij(z_i, z_j)`` for every assignment, in product order."""
+    b, n, k = node.shape
+    out = torch.zeros(b, k**n, dtype=node.dtype)
+    for q, z in enumerate(itertools.product(range(k), repeat=n)):
+        for bi in range(b):
+            phi = 1.0
+            for i in range(n):
+                phi *= float(torch.exp(node[bi, i, z[i]]))
+                for j in range(n):
+                    if i != j:
+                        phi *= float(torch.exp(edge[bi, i, j, z[i], z[j]]))
+            out[bi, q] = np.log(phi)
+    return out
+
+
+def test_enumerated_table_equals_brute_force_product_and_normalises() -> None:
+    g = torch.Generator().manual_seed(0)
+    for n, k in [(1, 4), (2, 3), (3, 3), (4, 2)]:
+        node = torch.randn(2, n, k, generator=g, dtype=torch.float64)
+        edge = torch.randn(2, n, n, k, k, generator=g, dtype=torch.float64)
+        table = enumerate_log_potentials(node, edge)
+        torch.testing.assert_close(table, brute_force(node, edge))
+        p = torch.softmax(table, -1)
+        torch.testing.assert_close(p.sum(-1), torch.ones(2, dtype=torch.float64))
+        # the product order: agent 0 is the most significant digit
+        a = assignments(n, k)
+        assert a.shape == (k**n, n) and a[1].tolist() == [0] * (n - 1) + [1]
+        torch.testing.assert_close(score_assignments(node, edge, a[None].expand(2, -1, -1)), table)
+
+
+def test_enumeration_ignores_the_diagonal() -> None:
+    node = torch.zeros(1, 2, 2)
+    edge = torch.zeros(1, 2, 2, 2, 2)
+    edge[0, 0, 0] = 100.0  # a self-pair potential must not count
+    assert torch.allclose(enumerate_log_potentials(node, edge), torch.zeros(1, 4))
+
+
+def test_gibbs_empirical_joint_matches_exact_joint() -> None:
+    g = torch.Generator().manual_seed(1234)
+    n, k, chains = 3, 3, 20000
+    node = 0.8 * torch.randn(2, n, k, generator=g)
+    edge = 0.5 * torch.randn(2, n, n, k, k, generator=g)
+    exact = torch.softmax(enumerate_log_potentials(node, edge), -1)
+    z = gibbs_sample(node, edge, None, num_chains=chains, num_sweeps=30, generator=g)
+    code = (z * torch.tensor([k * k, k, 1])).sum(-1)
+    emp = torch.stack([torch.bincount(code[b], minlength=k**n) for b in range(2)]).float() / chains
+    tv = 0.5 * (emp - exact).abs().sum(-1)
+    # sampling noise alone gives TV ~ 0.01 for 27 states and 20k samples
+    assert (tv < 0.03).all(), tv
+    # the mode of the exact joint is the most frequent sample
+    assert (emp.argmax(-1) == exact.argmax(-1)).all()
+
+
+def test_gibbs_respects_padding_mask() -> None:
+    g = torch.Generator().manual_seed(5)
+    node = torch.randn(1, 3, 3, generator=g)
+    edge = torch.randn(1, 3, 3, 3, 3, generator=g)
+    mask = torch.tensor([[True, True, False]])
+    z = gibbs_sample(node, edge, mask, num_chains=20000, num_sweeps=20, generator=g)
+    assert (z[..., 2] == 0).all()
+    exact = torch.softmax(enumerate_log_potentials(node[:, :2], edge[:, :2, :2]), -1)
+    emp = torch.bincount((z[0, :, 0] * 3 + z[0, :, 1]), minlength=9).float() / 20000
+    assert 0.5 * (emp - exact[0]).abs().sum() < 0.03
+
+
+def test_restricted_support_and_duplicates() -> None:
+    z = torch.tensor([[[0, 1], [1, 0], [0, 1], [1, 1]]])
+    keep = first_occurrence(z)
+    assert keep.tolist() == [[True, True, False, True]]
+    lp = restricted_log_probs(torch.tensor([[0.0, 1.0, 0.0, 2.0]]), keep)
+    assert torch.isinf(lp[0, 2]) and torch.isclose(lp.exp().sum(), torch.tensor(1.0))
+    lq = restricted_log_probs(torch.tensor([[2.0, 1.0, 2.0, 0.0]]), keep)
+    kl = kl_categorical(lq, lp)
+    p, q = lp.exp()[0, [0, 1, 3]], lq.exp()[0, [0, 1, 3]]
+    torch.testing.assert_close(kl[0], (q * (q.log() - p.log())).sum())
+
+
+def greedy_reference(scores: list[float], seqs: list[tuple[int, ...]], width: int, h: int) -> list[int]:
+    order = sorted(range(len(scores)), key=lambda i: (-scores[i], i))
+    order = [i for i in order if np.isfinite(scores[i])]
+    taken: list[int] = []
+    for _ in range(width):
+        rest = [i for i in order if i not in taken]
+        if not rest:
+            break
+        ok = [i for i in rest if all(sum(a != b for a, b in zip(seqs[i], seqs[j], strict=True)) >= h for j in taken)]
+        taken.append(ok[0] if ok else rest[0])
+    return taken
+
+
+def test_select_beam_matches_greedy_reference() -> None:
+    g = torch.Generator().manual_seed(7)
+    for trial in range(6):
+        groups, m, q, n, s = 3, 3, 9, 2, 2
+        cand = torch.tensor(list(itertools.product(range(3), repeat=n)))[None, None].expand(groups, m, -1, -1)
+        prefix = torch.randint(0, 3, (groups, m, s * n), generator=g)
+        rank = torch.randn(groups, m * q, generator=g)
+        if trial % 2:
+            rank[:, ::4] = float("-inf")
+        width, h = 5, 2 + trial % 2
+        idx, ok = select_beam(rank, prefix, cand, width, h)
+        for gi in range(groups):
+            seqs = [tuple(prefix[gi, f // q].tolist() + cand[gi, f // q, f % q].tolist()) for f in range(m * q)]
+            ref = greedy_reference(rank[gi].tolist(), seqs, width, h)
+            got = [int(i) for i, o in zip(idx[gi], ok[gi], strict=True) if o]
+            assert got == ref
+
+
+def test_select_beam_diversity_and_padding() -> None:
+    # four candidates, two pairs of near-duplicates: with min_hamming 2 the second pick skips the twin
+    prefix = torch.zeros(1, 1, 0, dtype=torch.int64)
+    cand = torch.tensor([[[[0, 0], [0, 1], [1, 1], [1, 0]]]])
+    rank = torch.tensor([[4.0, 3.0, 2.0, 1.0]])
+    idx, ok = select_beam(rank, prefix, cand, 2, 2)
+    assert idx.tolist() == [[0, 2]] and ok.all()
+    idx, ok = select_beam(rank, prefix, cand, 6, 2)  # more slots than candidates: padding is flagged
+    assert ok.tolist() == [[True, True, True, True, False, False]]
+    assert sorted(idx[0, :4].tolist()) == [0, 1, 2, 3] and idx[0, 4:].tolist() == [0, 0]
+    g = torch.Generator().manual_seed(0)
+    idx, ok = select_beam(rank, prefix, cand, 2, 2, num_random=2, generator=g)
+    assert ok.all() and sorted(idx[0].tolist()) == [0, 1, 2, 3]

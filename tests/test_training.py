@@ -1,0 +1,190 @@
+"""Training, checkpoints, evaluation, the online Predictor and the CLI, end to end on a small synthetic world."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from simmf.cli import app
+from simmf.evaluation.evaluator import evaluate
+from simmf.evaluation.forecasters import KinematicForecaster, SamplePrediction
+from simmf.model.config import ConfigError
+from simmf.predictor import Predictor
+from simmf.scene.scene import Scene
+from simmf.sources.dataset_dir import DatasetDir
+from simmf.sources.synthetic import SyntheticConfig, generate_dataset
+from simmf.training.checkpoint import CheckpointError, load_checkpoint, read_checkpoint
+from simmf.training.config import load_train_config
+from simmf.training.train import train
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("syn") / "data"
+    generate_dataset(root, 10, seed=3, config=SyntheticConfig(duration_s=12.0), progress=False)
+    return root
+
+
+@pytest.fixture(scope="module")
+def trained(dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("run")
+    cfg = load_train_config("tiny", [f"data.root={dataset}", f"out_dir={out}", "trainer.max_epochs=1"])
+    res = train(cfg)
+    assert res.last_checkpoint.exists() and res.steps > 0
+    return out
+
+
+def test_config_errors_name_the_field() -> None:
+    with pytest.raises(ConfigError, match=r"trainer.*unknown key.*bogus"):
+        load_train_config("tiny", ["trainer.bogus=1"])
+    with pytest.raises(ConfigError, match=r"trainer.max_epochs.*integer"):
+        load_train_config("tiny", ["trainer.max_epochs=many"])
+    with pytest.raises(ConfigError, match=r"data\.batch_size"):
+        load_train_config("tiny", ["data.batch_size=0"])
+    with pytest.raises(ConfigError, match="unknown train preset"):
+        load_train_config("no_such_preset")
+    with pytest.raises(ConfigError, match="latent"):
+        load_train_config("tiny", ["model_overrides.latent.num_categories=0"])
+    cfg = load_train_config("tiny", ["optim.lr=0.01", "model_overrides.encoder.node_hidden=12"])
+    assert cfg.optim.lr == 0.01 and cfg.model_config().encoder.node_hidden == 12
+
+
+def test_checkpoint_contents_and_resume(trained: Path, dataset: Path) -> None:
+    last = trained / "checkpoints" / "last.ckpt"
+    ck = read_checkpoint(last)
+    meta = ck["simmf"]
+    assert meta["format"] == "simmf-checkpoint" and meta["torch_version"] == torch.__version__
+    assert meta["train_config"]["data"]["root"] == str(dataset)
+    steps_before = ck["global_step"]
+    model, _ = load_checkpoint(last)
+    assert not model.training
+    # resume: a second run with more epochs continues from last.ckpt instead of starting over
+    cfg = load_train_config("tiny", [f"data.root={dataset}", f"out_dir={trained}", "trainer.max_epochs=2"])
+    res = train(cfg)
+    assert res.epochs == 2
+    assert read_checkpoint(last)["global_step"] == 2 * steps_before
+
+
+def test_bad_checkpoints(tmp_path: Path, trained: Path) -> None:
+    data = (trained / "checkpoints" / "last.ckpt").read_bytes()
+    (tmp_path / "trunc.ckpt").write_bytes(data[: len(data) // 3])
+    with pytest.raises(CheckpointError, match="truncated"):
+        load_checkpoint(tmp_path / "trunc.ckpt")
+    ck = torch.load(trained / "checkpoints" / "last.ckpt", weights_only=False)
+    ck["simmf"]["format_version"] = 99
+    torch.save(ck, tmp_path / "old.ckpt")
+    with pytest.raises(CheckpointError, match="version 99"):
+        load_checkpoint(tmp_path / "old.ckpt")
+    torch.save({"state_dict": {}}, tmp_path / "foreign.ckpt")
+    with pytest.raises(CheckpointError, match="not a simmf checkpoint"):
+        load_checkpoint(tmp_path / "foreign.ckpt")
+
+
+class Oracle:
+    """Returns the ground truth as its only mode: every displacement metric must be exactly 0."""
+
+    name = "oracle"
+
+    def __init__(self, horizon: int) -> None:
+        self.h = horizon
+
+    def predict(self, scene: Scene, t: int) -> SamplePrediction:
+        idx = scene.valid_at(t)
+        fut = np.nan_to_num(scene.positions[idx, t + 1:t + 1 + self.h].astype(np.float64))
+        hd = np.nan_to_num(scene.headings[idx, t + 1:t + 1 + self.h].astype(np.float64))
+        return SamplePrediction(idx, fut[:, None], hd[:, None], np.ones((len(idx), 1)), np.arange(len(idx)))
+
+
+def test_evaluator_known_answers(dataset: Path) -> None:
+    ds = DatasetDir(dataset)
+    ev = evaluate([Oracle(8), KinematicForecaster("cv", 8)], ds, "train", 8, 8, stride=4, max_samples=6,
+                  progress=False)
+    o, cv = ev["results"]["oracle"], ev["results"]["constant_velocity"]
+    for k in ("min_ade_1", "min_fde_5", "fde3@4s", "joint_min_ade_5", "miss_rate_nuscenes_1", "mac_5"):
+        assert o[k] == pytest.approx(0.0, abs=1e-6), k
+    assert cv["min_fde_1"] > cv["min_ade_1"] > 0.0
+    assert ev["protocol"]["scored_agents"] > 0
+    # the ground truth of a sane synthetic world has few collisions
+    assert o["collision_rate"] < 0.1
+
+
+def test_predictor_snapshot_with_partial_histories(trained: Path, dataset: Path) -> None:
+    p = Predictor.from_checkpoint(trained / "checkpoints" / "last.ckpt", num_modes=3)
+    sc = DatasetDir(dataset).load("test", 0)
+    t = 6  # shorter than the 8-frame history: every history is partial
+    valid = sc.valid.copy()
+    gone = sc.valid_at(t)[:2]
+    valid[gone, t] = False  # two agents disappear at t
+    snap = sc.replace(valid=valid).slice_time(0, t + 1)
+    out = p.predict(snap)
+    assert out.t == t
+    assert set(out.agent_index.tolist()) == set(snap.valid_at(t).tolist())
+    assert out.trajectories.shape == (len(out.agent_ids), 3, p.horizon_steps, 2)
+    np.testing.assert_allclose(out.probabilities.sum(1), 1.0, atol=1e-5)
+    assert np.isfinite(out.trajectories).all()
+    # predictions start near the current positions (world frame)
+    d0 = np.linalg.norm(out.trajectories[:, 0, 0] - snap.positions[out.agent_index, t], axis=1)
+    assert np.median(d0) < 5.0
+    trj, pr = out.for_agent(out.agent_ids[0])
+    assert trj.shape == (3, p.horizon_steps, 2) and pr.shape == (3,)
+    with pytest.raises(KeyError):
+        out.for_agent(str(sc.agent_ids[gone[0]]))
+
+
+def test_cli_end_to_end(tmp_path: Path, trained: Path, dataset: Path) -> None:
+    r = runner.invoke(app, ["generate", "--out", str(tmp_path / "g"), "--scenes", "4", "--seed", "1"])
+    assert r.exit_code == 0, r.output
+    assert len(DatasetDir(tmp_path / "g").scene_ids("train")) >= 2
+    r = runner.invoke(app, ["show", str(tmp_path / "g"), "--out", str(tmp_path / "s.png")])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "s.png").stat().st_size > 10_000
+    ck = str(trained / "checkpoints" / "last.ckpt")
+    r = runner.invoke(app, ["evaluate", "--checkpoint", ck, "--data", str(dataset), "--out", str(tmp_path / "ev"),
+                            "--split", "test", "--max-samples", "3", "--pictures", "1"])
+    assert r.exit_code == 0, r.output
+    m = json.loads((tmp_path / "ev" / "metrics.json").read_text())
+    assert set(m["results"]) == {"simmf", "constant_velocity", "ctrv"}
+    assert (tmp_path / "ev" / "report.md").read_text().count("|") > 50
+    for f in ("fde_vs_horizon.png", "collision_rate.png", "per_type.png", "scene_0.png"):
+        assert (tmp_path / "ev" / f).exists(), f
+    scene_file = next((dataset / "scenes" / "test").glob("*.npz"))
+    r = runner.invoke(app, ["predict", str(scene_file), "--checkpoint", ck, "--out", str(tmp_path / "p.png"),
+                            "--json", str(tmp_path / "p.json")])
+    assert r.exit_code == 0, r.output
+    assert json.loads((tmp_path / "p.json").read_text())["agents"]
+
+
+def test_cli_user_errors_are_one_line(tmp_path: Path) -> None:
+    r = runner.invoke(app, ["show", str(tmp_path / "missing")])
+    assert r.exit_code == 2 and "error" in r.output and "Traceback" not in r.output
+    (tmp_path / "bad.ckpt").write_bytes(b"garbage")
+    r = runner.invoke(app, ["evaluate", "--checkpoint", str(tmp_path / "bad.ckpt"), "--data", str(tmp_path),
+                            "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "error" in r.output
+    r = runner.invoke(app, ["train", "--config", "tiny", "--data", str(tmp_path / "empty")])
+    assert r.exit_code == 2 and "manifest" in r.output
+    r = runner.invoke(app, ["train", "--config", "tiny", "trainer.nope=1"])
+    assert r.exit_code == 2 and "nope" in r.output
+
+
+@pytest.mark.slow
+def test_ddp_two_process_cpu_gloo(dataset: Path, tmp_path: Path) -> None:
+    env = {**os.environ, "PL_DISABLE_FORK": "1"}
+    cmd = [sys.executable, "-m", "simmf.cli", "train", "--config", "tiny", "--data", str(dataset), "--out",
+           str(tmp_path / "ddp"), "--devices", "2", "--strategy", "ddp", "trainer.max_epochs=1"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=420, env=env)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-4000:]
+    ck = read_checkpoint(tmp_path / "ddp" / "checkpoints" / "last.ckpt")
+    assert ck["simmf"]["train_config"]["trainer"]["devices"] == 2
+    # 16 samples / (2 processes x 4 per batch) = 2 steps per epoch on each rank
+    assert ck["global_step"] == 2
