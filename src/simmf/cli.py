@@ -56,13 +56,14 @@ def generate(
     seed: Annotated[int, typer.Option(help="random seed (same seed, same dataset)")] = 0,
     layout: Annotated[str, typer.Option(help="arterial | intersection | merge | town | mixed")] = "mixed",
     dt: Annotated[float, typer.Option(help="output timestep (s)")] = 0.5,
-    duration: Annotated[float, typer.Option(help="scene duration (s)")] = 20.0,
+    duration: Annotated[float, typer.Option(help="scene duration (s)")] = 15.0,
+    workers: Annotated[int, typer.Option(help="worker processes (output is identical for any count)")] = 1,
 ) -> None:
     """Generate a synthetic driving dataset (train/val/test splits) into OUT."""
     from simmf.sources.synthetic import SyntheticConfig, generate_dataset
 
     cfg = SyntheticConfig(layout=layout, dt=dt, duration_s=duration)
-    ds = generate_dataset(out, scenes, seed=seed, config=cfg, progress=True)
+    ds = generate_dataset(out, scenes, seed=seed, config=cfg, progress=True, workers=workers)
     counts = {s: len(ds.scene_ids(s)) for s in ds.splits}
     typer.echo(f"wrote {sum(counts.values())} scenes to {out} ({counts})")
 
@@ -283,7 +284,7 @@ def benchmark(
 @user_errors
 def demo(
     out: Annotated[Path, typer.Option(help="output directory")] = Path("runs/demo"),
-    scenes: Annotated[int, typer.Option(help="synthetic scenes to generate")] = 240,
+    scenes: Annotated[int, typer.Option(help="synthetic scenes to generate")] = 200,
     seed: Annotated[int, typer.Option(help="random seed")] = 0,
     config: Annotated[str, typer.Option(help="train preset")] = "demo",
     overrides: Annotated[list[str] | None, typer.Argument(help="train config overrides key=value")] = None,

@@ -17,14 +17,14 @@ from simmf.sources.synthetic import SyntheticConfig, generate_dataset
 from simmf.viz.scene import plot_scene
 
 
-def run_demo(out: str | Path, scenes: int = 240, seed: int = 0, config: str = "demo",
+def run_demo(out: str | Path, scenes: int = 200, seed: int = 0, config: str = "demo",
              overrides: Sequence[str] = (), variants: Sequence[str] = ("simmf", "scept")) -> str:
     """Run the demo into ``out``; returns a short text summary (also printed by the CLI)."""
     out = Path(out)
     t0 = time.perf_counter()
     data = out / "data"
     if not (data / "manifest.json").exists():
-        generate_dataset(data, scenes, seed=seed, config=SyntheticConfig(), progress=True)
+        generate_dataset(data, scenes, seed=seed, config=SyntheticConfig(duration_s=15.0), progress=True, workers=2)
     t_gen = time.perf_counter() - t0
     from simmf.sources.dataset_dir import DatasetDir
 
