@@ -26,5 +26,11 @@ fi
 if [ -d "$DATA/argoverse2-motion-forecasting" ]; then
   "$S" preprocess --dataset argoverse2 --root "$DATA/argoverse2-motion-forecasting" --out "$TMP/av2" > /dev/null
   "$S" show "$TMP/av2" --split val --out "$IMG/av2_scene.png"
+  "$S" cliques "$TMP/av2" --split val --out "$IMG/cliques_av2.png"
+fi
+if [ -d "$DATA/eth-ucy" ]; then
+  "$S" preprocess --dataset eth_ucy --root "$DATA/eth-ucy" --out "$TMP/eth" --opt test_scene=zara1 > /dev/null
+  "$S" show "$TMP/eth" --split test --t 300 --out "$IMG/eth_ucy_zara1.png"
+  "$S" cliques "$TMP/eth" --split test --t 300 --out "$IMG/cliques_eth_ucy_zara1.png"
 fi
 echo "figures in $IMG"

@@ -164,6 +164,18 @@ def test_cli_end_to_end(tmp_path: Path, trained: Path, dataset: Path) -> None:
     assert json.loads((tmp_path / "p.json").read_text())["agents"]
 
 
+def test_export_is_smaller_and_predicts_the_same(trained: Path, tmp_path: Path, dataset: Path) -> None:
+    from simmf.training.train import export_checkpoint
+
+    src = trained / "checkpoints" / "last.ckpt"
+    dst = export_checkpoint(src, tmp_path / "slim.ckpt")
+    assert dst.stat().st_size < src.stat().st_size
+    sc = DatasetDir(dataset).load("test", 0)
+    a = Predictor.from_checkpoint(src, num_modes=2).predict(sc, 8)
+    b = Predictor.from_checkpoint(dst, num_modes=2).predict(sc, 8)
+    np.testing.assert_allclose(a.trajectories, b.trajectories)
+
+
 def test_cli_user_errors_are_one_line(tmp_path: Path) -> None:
     r = runner.invoke(app, ["show", str(tmp_path / "missing")])
     assert r.exit_code == 2 and "error" in r.output and "Traceback" not in r.output
@@ -188,3 +200,19 @@ def test_ddp_two_process_cpu_gloo(dataset: Path, tmp_path: Path) -> None:
     assert ck["simmf"]["train_config"]["trainer"]["devices"] == 2
     # 16 samples / (2 processes x 4 per batch) = 2 steps per epoch on each rank
     assert ck["global_step"] == 2
+
+
+def test_bundled_pretrained_model_predicts() -> None:
+    from simmf.sources.synthetic import generate_scene
+
+    p = Predictor.pretrained(num_modes=3)
+    sc = generate_scene(11, SyntheticConfig(layout="arterial"))
+    out = p.predict(sc, 10)
+    assert len(out.agent_ids) == len(sc.valid_at(10)) > 0
+    np.testing.assert_allclose(out.probabilities.sum(1), 1.0, atol=1e-5)
+    # a trained model's most likely mode is far better than standing still for moving vehicles
+    fut = sc.positions[out.agent_index, 11:11 + p.horizon_steps]
+    ok = sc.valid[out.agent_index, 11:11 + p.horizon_steps].all(1) & (sc.speeds[out.agent_index, 10] > 3)
+    err = np.linalg.norm(out.most_likely()[ok] - fut[ok], axis=-1).mean()
+    still = np.linalg.norm(sc.positions[out.agent_index, 10][ok, None] - fut[ok], axis=-1).mean()
+    assert err < 0.5 * still

@@ -57,6 +57,7 @@ policy:
     CYCLIST: unicycle
 loss:
   trajectory_weight: 1.0
+  wta_weight: 0.0      # 0..1: blend of posterior-weighted and winner-takes-all matching
   heading_weight: 0.0
   kl: {kind: sigmoid, start: 0.05, end: 1.0, center: 500.0, width: 150.0, rate: 0.999}
   collision: {kind: sigmoid, start: 0.0, end: 0.5, center: 1000.0, width: 300.0, rate: 0.999}

@@ -1,5 +1,6 @@
-# The README demo: a short CPU budget per model so that generate + 2 trainings + evaluation fit in
-# ~10 minutes on a 2-core machine. Time-limited: training stops after max_time_s with a checkpoint.
+# The README demo: the same fixed schedule (max_steps) for every variant, sized so that generate +
+# two trainings + evaluation fit in ~10 minutes on a 2-core CPU. max_time_s is only a guard: if it
+# stops a run early the report's training table shows the steps each variant got.
 name: simmf
 model: simmf
 cliques: simmf
@@ -14,6 +15,7 @@ optim:
   lr_decay_per_epoch: 0.9
 trainer:
   max_epochs: 30
-  max_time_s: 150
+  max_steps: 250
+  max_time_s: 300
   seed: 0
 out_dir: runs/demo/train/simmf

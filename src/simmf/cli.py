@@ -196,6 +196,19 @@ def train(
                                                            else ""))
 
 
+@app.command("export")
+@user_errors
+def export(
+    checkpoint: Annotated[Path, typer.Argument(help="training checkpoint")],
+    out: Annotated[Path, typer.Argument(help="weights-only checkpoint to write")],
+) -> None:
+    """Strip a training checkpoint to what the Predictor needs (weights + configs + versions)."""
+    from simmf.training.train import export_checkpoint
+
+    p = export_checkpoint(checkpoint, out)
+    typer.echo(f"wrote {p} ({p.stat().st_size / 1e6:.2f} MB)")
+
+
 @app.command()
 @user_errors
 def evaluate(

@@ -198,9 +198,12 @@ class ScheduleConfig:
 class LossConfig:
     """Loss weights: trajectory matching (mean displacement, m), heading error (rad, vehicles),
     KL(q || p) and the collision penalty, the latter two as schedules of the training step.
-    ``collision_alpha`` (1/m) is the sigmoid slope of the penalty on signed distance."""
+    ``collision_alpha`` (1/m) is the sigmoid slope of the penalty on signed distance.
+    ``wta_weight`` in [0, 1] blends the posterior-weighted matching with winner-takes-all matching
+    (the best decoded joint hypothesis per clique), which keeps the decoded modes from collapsing."""
 
     trajectory_weight: float = 1.0
+    wta_weight: float = 0.0
     heading_weight: float = 0.0
     kl: ScheduleConfig = dataclasses.field(
         default_factory=lambda: ScheduleConfig("sigmoid", start=0.05, end=1.0, center=500.0, width=150.0)
@@ -340,6 +343,7 @@ def validate(cfg: ModelConfig) -> None:
         _require(s.width > 0, f"loss.{f}.width", "must be > 0")
     _require(lo.trajectory_weight >= 0 and lo.heading_weight >= 0, "loss.trajectory_weight", "must be >= 0")
     _require(lo.collision_alpha > 0, "loss.collision_alpha", "must be > 0")
+    _require(0.0 <= lo.wta_weight <= 1.0, "loss.wta_weight", f"must be in [0, 1], got {lo.wta_weight}")
 
 
 # --------------------------------------------------------------------------------------------- (de)serialisation

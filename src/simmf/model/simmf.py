@@ -527,6 +527,10 @@ class SIMMF(nn.Module):
         clique_ade = ade.new_zeros((c, b)).index_add(0, dec.clique_of, ade)
         n_fut = has_fut.sum().clamp(min=1).to(ade.dtype)
         matching = (w * clique_ade).sum() / n_fut
+        if lc.wta_weight > 0:  # winner-takes-all over the decoded joint hypotheses of each clique
+            best_c = torch.where(dec.valid, clique_ade, torch.full_like(clique_ade, float("inf"))).min(-1).values
+            wta = torch.where(torch.isfinite(best_c), best_c, torch.zeros_like(best_c)).sum() / n_fut
+            matching = (1.0 - lc.wta_weight) * matching + lc.wta_weight * wta
         heading = ade.new_zeros(())
         if lc.heading_weight > 0:
             uni = (self.dyn_of_type[self.type_index[batch.types[t]]] == dyn.UNICYCLE).to(ade.dtype)

@@ -73,6 +73,7 @@ class TrainerConfig:
     num_nodes: int = 1
     precision: str = "32-true"
     log_every_n_steps: int = 10
+    checkpoint_every_n_steps: int = 100  # last.ckpt is also rewritten at every epoch end
     check_val_every_n_epoch: int = 1
     progress: bool = True
     seed: int = 0

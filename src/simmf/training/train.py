@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +68,10 @@ def train(cfg: TrainConfig) -> TrainResult:
     ckpt_dir = out / "checkpoints"
     last_cb = ModelCheckpoint(dirpath=ckpt_dir, filename="last", save_top_k=1, every_n_epochs=1,
                               save_on_train_epoch_end=True, enable_version_counter=False)
-    callbacks: list[Any] = [last_cb]
+    step_cb = ModelCheckpoint(dirpath=ckpt_dir, filename="last", save_top_k=1,
+                              every_n_train_steps=max(cfg.trainer.checkpoint_every_n_steps, 1),
+                              enable_version_counter=False)
+    callbacks: list[Any] = [last_cb, step_cb]
     best_cb = None
     if val_dl is not None:
         best_cb = ModelCheckpoint(dirpath=ckpt_dir, filename="best", monitor="val/loss", mode="min", save_top_k=1,
@@ -115,11 +117,19 @@ def train(cfg: TrainConfig) -> TrainResult:
                        len(val_ds) if val_ds is not None else 0, metrics)
 
 
-def copy_checkpoint(src: str | Path, dst: str | Path) -> Path:
-    """Copy a checkpoint atomically (used to ship / export models)."""
+def export_checkpoint(src: str | Path, dst: str | Path) -> Path:
+    """Write a weights-only copy of a training checkpoint (no optimizer / loop state) atomically: what
+    :class:`~simmf.predictor.Predictor` needs, a third of the size."""
+    import os
+
+    import torch
+
+    ck = read_checkpoint(src)
+    slim = {"state_dict": ck["state_dict"], "simmf": ck["simmf"], "global_step": ck.get("global_step", 0),
+            "epoch": ck.get("epoch", 0)}
     dst = Path(dst)
     dst.parent.mkdir(parents=True, exist_ok=True)
     tmp = dst.with_name(f".{dst.name}.tmp")
-    shutil.copyfile(src, tmp)
-    tmp.replace(dst)
+    torch.save(slim, tmp)
+    os.replace(tmp, dst)
     return dst

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from simmf.scene.scene import Scene
 from simmf.scene.types import AgentType
-from simmf.viz.scene import draw_agents, draw_map, save_figure, scene_bounds
+from simmf.viz.scene import draw_agents, draw_map, save_figure
 
 
 def draw_predictions(ax: plt.Axes, traj: NDArray[np.float64], prob: NDArray[np.float64],
@@ -31,25 +31,42 @@ def draw_predictions(ax: plt.Axes, traj: NDArray[np.float64], prob: NDArray[np.f
             ax.plot(traj[a, k, -1, 0], traj[a, k, -1, 1], "o", color=cm(p), ms=2 + 3 * p, zorder=5)
 
 
+def focus_window(scene: Scene, t: int, idx: NDArray[np.int64], half_size_m: float = 35.0
+                 ) -> tuple[float, float, float, float]:
+    """A square view (m) centred on the ego when it is among ``idx``, else on the agent with the most
+    other agents of ``idx`` within ``half_size_m``."""
+    if len(idx) == 0:
+        return (-half_size_m, -half_size_m, half_size_m, half_size_m)
+    p = scene.positions[idx, t].astype(np.float64)
+    ego = np.flatnonzero(scene.is_ego[idx])
+    if ego.size:
+        c = p[ego[0]]
+    else:
+        d = np.abs(p[:, None] - p[None]).max(-1)
+        c = p[int(np.argmax((d < half_size_m).sum(1)))]
+    return (float(c[0] - half_size_m), float(c[1] - half_size_m), float(c[0] + half_size_m),
+            float(c[1] + half_size_m))
+
+
 def plot_predictions(scene: Scene, t: int, predictions: Mapping[str, tuple[NDArray[np.int64], NDArray[np.float64],
                                                                              NDArray[np.float64]]],
                      horizon_steps: int, out: str | os.PathLike[str] | None = None, history_steps: int = 8,
-                     margin_m: float = 12.0) -> Figure:
+                     half_size_m: float = 35.0) -> Figure:
     """One panel per forecaster: ``predictions[name] = (agent_index [A], traj [A, K, T, 2], prob [A, K])``.
 
     Ground-truth futures are black dashed lines; histories and agents at ``t`` as in :func:`plot_scene`.
+    The view is a ``2 * half_size_m`` square around the busiest part of the scene (see :func:`focus_window`).
     """
     names = list(predictions)
-    fig, axes = plt.subplots(1, len(names), figsize=(6.5 * len(names), 6.5), dpi=110, squeeze=False)
+    cols = min(len(names), 2)
+    rows = -(-len(names) // cols) if names else 1
+    fig, axes_grid = plt.subplots(rows, cols, figsize=(6.5 * cols, 6.5 * rows), dpi=110, squeeze=False)
+    axes = axes_grid.reshape(1, -1)
+    for extra in axes[0][len(names):]:
+        extra.set_visible(False)
     idx_all = np.unique(np.concatenate([predictions[n][0] for n in names])) if names else np.zeros(0, int)
-    pts = [scene.positions[idx_all, t]]
-    for n in names:
-        pts.append(predictions[n][1].reshape(-1, 2))
-    p = np.concatenate(pts)
-    b0 = scene_bounds(scene, t, margin_m)
-    b = (max(b0[0], float(p[:, 0].min()) - margin_m), max(b0[1], float(p[:, 1].min()) - margin_m),
-         min(b0[2], float(p[:, 0].max()) + margin_m), min(b0[3], float(p[:, 1].max()) + margin_m))
-    for ax, n in zip(axes[0], names, strict=True):
+    b = focus_window(scene, t, idx_all, half_size_m)
+    for ax, n in zip(axes[0][:len(names)], names, strict=True):
         ax.set_aspect("equal")
         if scene.map is not None:
             draw_map(ax, scene.map, b, lane_arrows=False)
