@@ -13,6 +13,7 @@ S="$VENV/bin/simmf"
 "$S" show synthetic:intersection:2 --out "$IMG/synthetic_intersection.png"
 "$S" show synthetic:town:1 --out "$IMG/synthetic_town.png"
 "$S" cliques synthetic:arterial:4 --out "$IMG/cliques_synthetic_arterial.png"
+"$S" predict synthetic:intersection:7 --t 12 --modes 5 --out "$IMG/prediction_synthetic.png"
 if [ -d "$DATA/interaction" ]; then
   "$S" preprocess --dataset interaction --root "$DATA/interaction" --out "$TMP/interaction" > /dev/null
   "$S" show "$TMP/interaction" --split test --out "$IMG/interaction_scene.png"

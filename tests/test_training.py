@@ -57,6 +57,8 @@ def test_config_errors_name_the_field() -> None:
         load_train_config("tiny", ["model_overrides.latent.num_categories=0"])
     cfg = load_train_config("tiny", ["optim.lr=0.01", "model_overrides.encoder.node_hidden=12"])
     assert cfg.optim.lr == 0.01 and cfg.model_config().encoder.node_hidden == 12
+    # a nested override changes one key and keeps the preset's siblings
+    assert cfg.model_config().encoder.edge_hidden == 8 and cfg.data.max_train_samples == 16
 
 
 def test_checkpoint_contents_and_resume(trained: Path, dataset: Path) -> None:

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from numpy.typing import ArrayLike, NDArray
 from torch import Tensor
+from torchmetrics import Metric
 
 from simmf.scene.types import AgentType
 
@@ -126,6 +127,17 @@ def select_modes(pred: F64, prob: F64 | None, k: int | None) -> tuple[F64, F64 |
     return pred[rows, order], (prob[rows, order] if prob is not None else None)
 
 
+def prepare(
+    pred: ArrayLike, gt: ArrayLike, valid: ArrayLike | None, prob: ArrayLike | None, k: int | None
+) -> tuple[F64, F64, B]:
+    """Checked ``(pred [A, k, T, 2] top-k modes, gt [A, T, 2], valid [A, T])`` for the marginal metrics:
+    :func:`check_pred`, :func:`check_gt_valid`, :func:`check_prob` then :func:`select_modes`."""
+    p = check_pred(pred)
+    g, v = check_gt_valid(gt, valid, p.shape[0], p.shape[2])
+    p, _ = select_modes(p, check_prob(prob, p.shape[0], p.shape[1]), k)
+    return p, g, v
+
+
 def errors(pred: F64, gt: F64) -> F64:
     """Pointwise L2 errors ``[A, K, T]`` (m) between ``pred [A, K, T, 2]`` and ``gt [A, T, 2]``."""
     d = pred - gt[:, None]
@@ -141,6 +153,14 @@ def nan_min(x: F64, axis: int = -1) -> F64:
     """``min`` over ``axis`` ignoring NaN; NaN only where the whole slice is NaN."""
     m = np.min(np.where(np.isnan(x), np.inf, x), axis=axis)
     return np.where(np.isinf(m) & np.isnan(x).all(axis=axis), np.nan, m)
+
+
+def pick_by_min(metric: F64, ranker: F64) -> F64:
+    """``metric[r, argmin_k ranker[r, k]]`` for ``[R, K]`` arrays -> ``[R]``; NaN where ``ranker`` is all NaN
+    (e.g. the ADE of the min-FDE mode)."""
+    idx = nan_argmin(ranker, axis=1)
+    out = np.take_along_axis(metric, idx[:, None], axis=1)[:, 0]
+    return np.where(np.isnan(ranker).all(axis=1), np.nan, out)
 
 
 # ---------------------------------------------------------------------------------------- groups
@@ -280,6 +300,16 @@ def t_select_modes(pred: Tensor, prob: Tensor | None, k: int | None) -> tuple[Te
     return pred[rows, order], prob[rows, order]
 
 
+def t_prepare(
+    pred: Tensor, gt: Tensor, valid: Tensor | None, prob: Tensor | None, k: int | None
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Torch counterpart of :func:`prepare`: checked ``(pred [A, k, T, 2], gt [A, T, 2], valid [A, T])``."""
+    p = t_check_pred(pred)
+    g, v = t_check_gt_valid(gt, valid, p)
+    p, _ = t_select_modes(p, t_check_prob(prob, p), k)
+    return p, g, v
+
+
 def t_errors(pred: Tensor, gt: Tensor) -> Tensor:
     """Pointwise L2 errors ``[A, K, T]``."""
     return torch.linalg.vector_norm(pred - gt[:, None], dim=-1)
@@ -292,6 +322,13 @@ def t_nan_argmin(x: Tensor, dim: int = -1) -> Tensor:
 def t_nan_min(x: Tensor, dim: int = -1) -> Tensor:
     m = torch.nan_to_num(x, nan=float("inf")).min(dim=dim).values
     return torch.where(torch.isnan(x).all(dim=dim), torch.full_like(m, float("nan")), m)
+
+
+def t_pick_by_min(metric: Tensor, ranker: Tensor) -> Tensor:
+    """Torch counterpart of :func:`pick_by_min` -> ``[R]``."""
+    idx = t_nan_argmin(ranker, dim=1)
+    out = torch.gather(metric, 1, idx[:, None])[:, 0]
+    return torch.where(torch.isnan(ranker).all(dim=1), torch.full_like(out, float("nan")), out)
 
 
 def t_group_index(group_ids: Tensor, a: int) -> tuple[Tensor, int]:
@@ -333,3 +370,38 @@ def t_type_mask(agent_types: Tensor | None, agent_type: AgentType | None, a: int
     if tuple(agent_types.shape) != (a,):
         raise ValueError(f"'agent_types' must have shape [A={a}], got {list(agent_types.shape)}")
     return agent_types.to(device) == int(agent_type)
+
+
+def ratio_or_nan(total: Tensor, count: Tensor) -> Tensor:
+    """``total / count`` elementwise, NaN where ``count`` is 0 (nothing scored)."""
+    return torch.where(count > 0, total / count.clamp_min(1.0), torch.full_like(total, float("nan")))
+
+
+# ---------------------------------------------------------------------------------------- torchmetrics base
+class SumCountMetric(Metric):
+    """Base class of the ``torchmetrics`` metrics here: float64 ``total`` and ``count`` states (shape ``[]``,
+    or ``[S]`` with ``num_values=S``), summed across processes; ``compute()`` returns ``total / count``
+    (NaN where nothing was counted). Subclasses add to the states in ``update``."""
+
+    full_state_update = False
+    higher_is_better = False
+    is_differentiable = False
+    total: Tensor
+    count: Tensor
+
+    def __init__(self, num_values: int | None = None, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        shape = () if num_values is None else (num_values,)
+        self.add_state("total", default=torch.zeros(shape, dtype=torch.float64), dist_reduce_fx="sum")
+        self.add_state("count", default=torch.zeros(shape, dtype=torch.float64), dist_reduce_fx="sum")
+
+    def _accumulate_finite(self, values: Tensor) -> None:
+        """Add the finite entries of ``values [A]`` (or ``[A, S]``, per column) to ``total`` and their
+        number to ``count``; NaN / inf entries (unscored agents) are skipped."""
+        v = values.to(device=self.total.device, dtype=torch.float64)
+        ok = torch.isfinite(v)
+        self.total += torch.where(ok, v, torch.zeros_like(v)).sum(dim=0)
+        self.count += ok.sum(dim=0).to(torch.float64)
+
+    def compute(self) -> Tensor:
+        return ratio_or_nan(self.total, self.count)

@@ -28,21 +28,16 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import types
-import typing
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
 import yaml
 
+from simmf.config_io import ConfigError, build_dataclass, expand_dotted, to_plain
 from simmf.scene.types import AgentType
 
 T = TypeVar("T")
-
-
-class ConfigError(ValueError):
-    """A model configuration is invalid; the message names the field (dotted path) and the expectation."""
 
 
 # --------------------------------------------------------------------------------------------- sections
@@ -348,69 +343,11 @@ def validate(cfg: ModelConfig) -> None:
 
 # --------------------------------------------------------------------------------------------- (de)serialisation
 def _to_plain(obj: Any) -> Any:
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: _to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, dict):
-        return {k: _to_plain(v) for k, v in obj.items()}
-    if isinstance(obj, tuple):
-        return [_to_plain(v) for v in obj]
-    return obj
-
-
-def _convert(tp: Any, value: Any, path: str) -> Any:
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
-        if isinstance(value, tp):
-            return value
-        if not isinstance(value, Mapping):
-            raise ConfigError(f"model config field '{path}': expected a mapping, got {type(value).__name__}")
-        return _build(tp, value, path)
-    if origin is tuple:
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"model config field '{path}': expected a list, got {value!r}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
-        if len(args) != len(value):
-            raise ConfigError(f"model config field '{path}': expected {len(args)} values, got {len(value)}")
-        return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
-    if origin is dict:
-        if not isinstance(value, Mapping):
-            raise ConfigError(f"model config field '{path}': expected a mapping, got {value!r}")
-        return {str(k): _convert(args[1], v, f"{path}.{k}") for k, v in value.items()}
-    if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        return _convert(inner[0], value, path)
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"model config field '{path}': expected true/false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"model config field '{path}': expected an integer, got {value!r}")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"model config field '{path}': expected a number, got {value!r}")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"model config field '{path}': expected a string, got {value!r}")
-        return value
-    return value
+    return to_plain(obj)
 
 
 def _build(cls: type[T], data: Mapping[str, Any], path: str) -> T:
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(data) - names)
-    if unknown:
-        where = path or "<root>"
-        raise ConfigError(f"model config field '{where}': unknown key(s) {unknown}; known {sorted(names)}")
-    kwargs = {k: _convert(hints[k], v, f"{path}.{k}" if path else k) for k, v in data.items()}
-    return cls(**kwargs)
+    return build_dataclass(cls, data, path, "model config")
 
 
 def from_dict(data: Mapping[str, Any]) -> ModelConfig:
@@ -421,20 +358,7 @@ def from_dict(data: Mapping[str, Any]) -> ModelConfig:
 
 
 def _expand_dotted(overrides: Mapping[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in overrides.items():
-        parts = str(k).split(".")
-        cur = out
-        for p in parts[:-1]:
-            cur = cur.setdefault(p, {})
-            if not isinstance(cur, dict):
-                raise ConfigError(f"model config override '{k}': '{p}' is not a section")
-        val = _expand_dotted(v) if isinstance(v, Mapping) else v
-        if isinstance(val, dict) and isinstance(cur.get(parts[-1]), dict):
-            _merge(cur[parts[-1]], val, k)
-        else:
-            cur[parts[-1]] = val
-    return out
+    return expand_dotted(overrides, "model config")
 
 
 def _merge(dst: dict[str, Any], src: Mapping[str, Any], path: str) -> None:

@@ -1,7 +1,7 @@
 """Training configuration: a typed :class:`TrainConfig`, loaded from a YAML preset (``configs/train``)
 plus ``key=value`` overrides from the command line, validated once.
 
-Unknown keys and values of the wrong type raise :class:`~simmf.model.config.ConfigError` naming the
+Unknown keys and values of the wrong type raise :class:`~simmf.config_io.ConfigError` naming the
 field. The model itself is configured by name (``model: simmf | wo_T | wo_A | scept`` or a YAML
 path) plus ``model_overrides``; the clique former by ``cliques`` (a
 :meth:`~simmf.cliques.config.CliqueConfig.preset` name) plus ``clique_overrides``.
@@ -13,30 +13,13 @@ import copy
 import dataclasses
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import yaml
 
 from simmf.cliques.config import CliqueConfig
-from simmf.model import config as model_config_io
-from simmf.model.config import ConfigError, ModelConfig, load_model_config
-
-T = TypeVar("T")
-
-
-def build_dataclass(cls: type[T], data: Mapping[str, Any], path: str, what: str = "train config") -> T:
-    """Typed construction with the model config's converter (unknown keys / wrong types -> ConfigError)."""
-    try:
-        return model_config_io._build(cls, data, path)
-    except ConfigError as e:
-        raise ConfigError(str(e).replace("model config", what, 1)) from None
-
-
-def expand_dotted(overrides: Mapping[str, Any]) -> dict[str, Any]:
-    try:
-        return model_config_io._expand_dotted(overrides)
-    except ConfigError as e:
-        raise ConfigError(str(e).replace("model config", "train config", 1)) from None
+from simmf.config_io import ConfigError, build_dataclass, deep_update, expand_dotted, to_plain
+from simmf.model.config import ModelConfig, load_model_config
 
 
 @dataclasses.dataclass
@@ -114,7 +97,7 @@ class TrainConfig:
         return CliqueConfig.preset(self.cliques, **self.clique_overrides)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return dict(to_plain(self))
 
 
 def train_preset_dir() -> Path:
@@ -133,17 +116,7 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
             out[k.strip()] = yaml.safe_load(v)
         except yaml.YAMLError as e:
             raise ConfigError(f"override {it!r}: value is not valid YAML ({e})") from None
-    return expand_dotted(out)
-
-
-def _merge(dst: dict[str, Any], src: Mapping[str, Any]) -> None:
-    for k, v in src.items():
-        if isinstance(v, Mapping) and isinstance(dst.get(k), dict) and k not in ("model_overrides", "clique_overrides"):
-            _merge(dst[k], v)
-        elif isinstance(v, Mapping) and isinstance(dst.get(k), dict):
-            dst[k] = {**dst[k], **copy.deepcopy(dict(v))}
-        else:
-            dst[k] = copy.deepcopy(v)
+    return expand_dotted(out, "train config")
 
 
 def load_train_config(preset: str | Path = "synthetic", overrides: Mapping[str, Any] | Sequence[str] | None = None
@@ -164,8 +137,8 @@ def load_train_config(preset: str | Path = "synthetic", overrides: Mapping[str, 
     if not isinstance(data, dict):
         raise ConfigError(f"train config {p}: top level must be a mapping")
     if overrides:
-        ov = parse_overrides(overrides) if isinstance(overrides, Sequence) else expand_dotted(overrides)
-        _merge(data, ov)
+        ov = parse_overrides(overrides) if isinstance(overrides, Sequence) else expand_dotted(overrides, "train config")
+        deep_update(data, copy.deepcopy(ov))
     cfg = build_dataclass(TrainConfig, data, "", what="train config")
     cfg.model_config()  # validate the model part now, not at the first batch
     cfg.clique_config()

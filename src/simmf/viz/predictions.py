@@ -18,17 +18,20 @@ from simmf.viz.scene import draw_agents, draw_map, save_figure
 
 def draw_predictions(ax: plt.Axes, traj: NDArray[np.float64], prob: NDArray[np.float64],
                      cmap: str = "viridis", min_prob: float = 0.01) -> None:
-    """Draw ``traj [A, K, T, 2]`` with line alpha/width and colour by ``prob [A, K]``."""
+    """Draw ``traj [A, K, T, 2]``: colour, width and opacity by each mode's probability relative to the
+    agent's most likely mode (``prob [A, K]``), most likely drawn last (on top)."""
     cm = plt.get_cmap(cmap)
     for a in range(traj.shape[0]):
+        top = float(prob[a].max()) if prob.shape[1] else 0.0
         order = np.argsort(prob[a])
         for k in order:
             p = float(prob[a, k])
-            if p < min_prob:
+            if p < min_prob or top <= 0:
                 continue
-            ax.plot(traj[a, k, :, 0], traj[a, k, :, 1], "-", color=cm(p), lw=0.6 + 2.0 * p,
-                    alpha=0.35 + 0.65 * p, zorder=5)
-            ax.plot(traj[a, k, -1, 0], traj[a, k, -1, 1], "o", color=cm(p), ms=2 + 3 * p, zorder=5)
+            r = p / top
+            ax.plot(traj[a, k, :, 0], traj[a, k, :, 1], "-", color=cm(r), lw=0.6 + 1.6 * r,
+                    alpha=0.35 + 0.65 * r, zorder=5)
+            ax.plot(traj[a, k, -1, 0], traj[a, k, -1, 1], "o", color=cm(r), ms=2 + 3 * r, zorder=5)
 
 
 def focus_window(scene: Scene, t: int, idx: NDArray[np.int64], half_size_m: float = 35.0
@@ -83,7 +86,7 @@ def plot_predictions(scene: Scene, t: int, predictions: Mapping[str, tuple[NDArr
         nv = int((scene.types[idx] == AgentType.VEHICLE).sum())
         ax.set_title(f"{n}: {len(idx)} agents ({nv} vehicles), K={traj.shape[1]}", fontsize=9)
     sm = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(0, 1))
-    fig.colorbar(sm, ax=axes[0].tolist(), fraction=0.02, label="mode probability")
+    fig.colorbar(sm, ax=axes[0].tolist(), fraction=0.02, label="mode probability / most likely mode's")
     fig.suptitle(f"{scene.source} / {scene.scene_id}  t={t}  (black dashed: ground truth)", fontsize=10)
     if out is not None:
         save_figure(fig, out)
