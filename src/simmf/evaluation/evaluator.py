@@ -230,8 +230,6 @@ def score(pred: NDArray[np.float64], hd: NDArray[np.float64], prob: NDArray[np.f
             "agents": int(m.sum()),
             "min_ade_1": _mean(min_ade(pred[m], gt[m], prob=prob[m], k=1)),
             "min_fde_1": _mean(min_fde(pred[m], gt[m], prob=prob[m], k=1)),
-            f"min_ade_{k5}": _mean(min_ade(pred[m], gt[m], prob=prob[m], k=k5)),
-            f"min_fde_{k5}": _mean(min_fde(pred[m], gt[m], prob=prob[m], k=k5)),
             "min_ade_5": _mean(min_ade(pred[m], gt[m], prob=prob[m], k=k5)),
             "min_fde_5": _mean(min_fde(pred[m], gt[m], prob=prob[m], k=k5)),
             "scept_ade_3": _mean(scept_ade(pred[m], gt[m], prob=prob[m], k=min(3, kmax))),

@@ -65,14 +65,12 @@ def results_tables(evaluation: dict[str, Any]) -> str:
     ns = (2, 3, 5, 10)
     rows = []
     for n, r in res.items():
-        bt = r["by_type"]
         row: list[Any] = [n]
         for k in ns:
             row.append(f"{fmt(r[f'scept_ade_{k}'])} / {fmt(r[f'min_ade_{k}'])}")
         for k in ns:
             row.append(r[f"mac_{k}"])
         rows.append(row)
-        del bt
     out.append("**ADE and mAC vs number of samples** (paper Table 3 analogue; ADE as ScePT-variant / standard "
                "minADE, m; mAC = % of agents missed, per clique then averaged)\n\n"
                + markdown_table(rows, ["forecaster"] + [f"ADE N={k}" for k in ns] + [f"mAC% N={k}" for k in ns]))
@@ -149,15 +147,16 @@ def write_report(evaluation: dict[str, Any], out_dir: str | Path, ds: DatasetDir
         h = evaluation["protocol"]["horizon_steps"]
         for i, (sid, t, preds) in enumerate(examples):
             sc = ds.load(split, sid)
-            pics.append(plot_predictions(sc, t, {n: (p.agent_index, p.traj, p.prob) for n, p in preds.items()}, h,
-                                         out / f"scene_{i}.png") and out / f"scene_{i}.png")
+            plot_predictions(sc, t, {n: (p.agent_index, p.traj, p.prob) for n, p in preds.items()}, h,
+                             out / f"scene_{i}.png")
+            pics.append(out / f"scene_{i}.png")
     md = [f"# {title}", "", f"Protocol: {evaluation['protocol']['description']}", "", results_tables(evaluation)]
     if extra_md:
         md += ["", extra_md]
     md += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots]
     if pics:
         md += ["", "## Scenes (predictions coloured by mode probability; black dashed: ground truth)", ""]
-        md += [f"![scene]({Path(str(p)).name})" for p in pics]
+        md += [f"![scene]({p.name})" for p in pics]
     text = "\n".join(md) + "\n"
     atomic_write_bytes(out / "report.md", lambda f: f.write(text.encode()))
     return out / "report.md"

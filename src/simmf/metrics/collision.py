@@ -31,7 +31,18 @@ from numpy.typing import ArrayLike
 from torch import Tensor
 from torchmetrics import Metric
 
-from simmf.metrics.common import F64, I64, B, _to_numpy, check_per_agent, check_pred, check_prob
+from simmf.metrics.common import (
+    F64,
+    I64,
+    B,
+    _to_numpy,
+    check_per_agent,
+    check_positive,
+    check_pred,
+    check_prob,
+    mean_finite,
+    ratio_or_nan,
+)
 from simmf.scene.types import AgentType
 
 CollisionMethod = Literal["shapes", "centre"]
@@ -124,6 +135,11 @@ def _check_sizes(sizes: ArrayLike, a: int) -> F64:
     return s
 
 
+def _scene_ids(scene_ids: ArrayLike | None, a: int) -> I64:
+    """Scene id per agent ``[A]`` (all zeros, one scene, when ``scene_ids`` is None)."""
+    return np.zeros(a, np.int64) if scene_ids is None else check_per_agent(scene_ids, a, "scene_ids", np.int64)
+
+
 def _same_scene_pairs(scene: I64, present: B) -> tuple[I64, int]:
     """All ``i < j`` pairs of present agents in the same scene ``[P, 2]`` and their number."""
     idx = np.flatnonzero(present)
@@ -169,7 +185,7 @@ def collision_flags(
     p = check_pred(pred)
     a, k, t, _ = p.shape
     types = check_per_agent(agent_types, a, "agent_types", np.int64)
-    scene = np.zeros(a, np.int64) if scene_ids is None else check_per_agent(scene_ids, a, "scene_ids", np.int64)
+    scene = _scene_ids(scene_ids, a)
     if mask is None:
         m = np.ones((a, t), dtype=bool)
     else:
@@ -198,8 +214,7 @@ def collision_flags(
             raise ValueError("box collisions need 'headings' [A, K, T] or 'init_heading' [A] (rad)")
         reach = np.hypot(half[:, 0], half[:, 1])  # bounding radius
     else:
-        if not (centre_threshold > 0):
-            raise ValueError(f"'centre_threshold' must be positive metres, got {centre_threshold!r}")
+        check_positive(centre_threshold, "centre_threshold", "metres")
         half = np.zeros((a, 2))
         hd = np.zeros((a, k, t))
         reach = np.full(a, centre_threshold / 2.0)
@@ -261,8 +276,7 @@ def collision_rate_per_agent(
     if reduce == "mean":
         val = (_weights(pr, a, k) * flags.agent).sum(axis=1)
     elif reduce == "most_likely":
-        scene = np.zeros(a, np.int64) if scene_ids is None else check_per_agent(scene_ids, a, "scene_ids", np.int64)
-        w = _most_likely_world(pr, scene, a, k)
+        w = _most_likely_world(pr, _scene_ids(scene_ids, a), a, k)
         val = flags.agent[np.arange(a), w].astype(np.float64)
     else:
         raise ValueError(f"'reduce' must be 'mean' or 'most_likely', got {reduce!r}")
@@ -283,9 +297,7 @@ def collision_rate(
     fl = collision_flags(pred, agent_types, sizes, scene_ids, **kwargs)
     a, k = fl.agent.shape
     if unit == "agent":
-        v = collision_rate_per_agent(fl, prob, scene_ids, reduce)
-        ok = np.isfinite(v)
-        return float(v[ok].mean()) if ok.any() else float("nan")
+        return mean_finite(collision_rate_per_agent(fl, prob, scene_ids, reduce))
     if unit != "pair":
         raise ValueError(f"'unit' must be 'agent' or 'pair', got {unit!r}")
     if fl.num_pairs == 0:
@@ -296,8 +308,7 @@ def collision_rate(
         w = _weights(pr, a, k)
         mass = (0.5 * (w[i] + w[j]) * fl.pair).sum()
     elif reduce == "most_likely":
-        scene = np.zeros(a, np.int64) if scene_ids is None else check_per_agent(scene_ids, a, "scene_ids", np.int64)
-        wl = _most_likely_world(pr, scene, a, k)
+        wl = _most_likely_world(pr, _scene_ids(scene_ids, a), a, k)
         mass = fl.pair[np.arange(fl.pairs.shape[0]), wl[i]].sum()
     else:
         raise ValueError(f"'reduce' must be 'mean' or 'most_likely', got {reduce!r}")
@@ -384,7 +395,7 @@ def torch_collision_flags(
     if method not in ("shapes", "centre"):
         raise ValueError(f"'method' must be 'shapes' or 'centre', got {method!r}")
     present = m.any(dim=1)
-    scene = np.zeros(a, np.int64) if scene_ids is None else check_per_agent(scene_ids, a, "scene_ids", np.int64)
+    scene = _scene_ids(scene_ids, a)
     pairs_np, num_pairs = _same_scene_pairs(scene, present.cpu().numpy())
     is_disc = types == int(AgentType.PEDESTRIAN)
     if method == "shapes":
@@ -512,6 +523,4 @@ class CollisionRate(Metric):
             self.count += float(num_pairs)
 
     def compute(self) -> Tensor:
-        return torch.where(
-            self.count > 0, self.collided / self.count.clamp_min(1.0), torch.full_like(self.collided, float("nan"))
-        )
+        return ratio_or_nan(self.collided, self.count)

@@ -96,6 +96,12 @@ def check_per_agent(x: ArrayLike, a: int, name: str, dtype: Any = np.float64) ->
     return arr.astype(dtype, copy=False)
 
 
+def check_positive(value: float, name: str, unit: str) -> None:
+    """Raise ``ValueError`` naming ``name`` unless ``value > 0`` (``unit``: "metres", "seconds", ...)."""
+    if not (value > 0):
+        raise ValueError(f"'{name}' must be positive {unit}, got {value!r}")
+
+
 def resolve_k(k: int | None, num_modes: int) -> int:
     """Number of modes to use: ``k`` (1 <= k <= K) or all ``K`` when ``None``."""
     if k is None:

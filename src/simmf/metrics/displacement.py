@@ -26,25 +26,22 @@ import numpy as np
 import torch
 from numpy.typing import ArrayLike
 from torch import Tensor
-from torchmetrics import Metric
 
 from simmf.metrics.common import (
     F64,
     B,
+    SumCountMetric,
     check_gt_valid,
+    check_positive,
     check_pred,
-    check_prob,
     errors,
-    nan_argmin,
     nan_min,
-    select_modes,
-    t_check_gt_valid,
-    t_check_pred,
-    t_check_prob,
+    pick_by_min,
+    prepare,
     t_errors,
-    t_nan_argmin,
     t_nan_min,
-    t_select_modes,
+    t_pick_by_min,
+    t_prepare,
     t_type_mask,
 )
 from simmf.scene.types import AgentType
@@ -89,11 +86,12 @@ def ade_fde_per_mode(
     return _ade_fde(errors(p, g), v, final)
 
 
-def _best(metric: F64, ranker: F64) -> F64:
-    """``metric[a, argmin_k ranker[a, k]]``, NaN where ``ranker`` is all NaN."""
-    idx = nan_argmin(ranker, axis=1)
-    out = np.take_along_axis(metric, idx[:, None], axis=1)[:, 0]
-    return np.where(np.isnan(ranker).all(axis=1), np.nan, out)
+def _min_of(metric: Select, ade: F64, fde: F64, select: Select) -> F64:
+    """``[R]`` (R agents, or groups for the joint metrics): min over modes of ``metric`` ("ade" / "fde")
+    when ``select == metric``, else the ``metric`` of the mode minimising the other one; ``ade`` / ``fde``
+    are ``[R, k]`` (m)."""
+    values, other = (ade, fde) if metric == "ade" else (fde, ade)
+    return nan_min(values, axis=1) if select == metric else pick_by_min(values, other)
 
 
 def min_ade(
@@ -118,11 +116,9 @@ def min_ade(
     """
     _check_select(select)
     _check_final(final)
-    p = check_pred(pred)
-    g, v = check_gt_valid(gt, valid, p.shape[0], p.shape[2])
-    p, _ = select_modes(p, check_prob(prob, p.shape[0], p.shape[1]), k)
+    p, g, v = prepare(pred, gt, valid, prob, k)
     ade, fde = _ade_fde(errors(p, g), v, final)
-    return nan_min(ade, axis=1) if select == "ade" else _best(ade, fde)
+    return _min_of("ade", ade, fde, select)
 
 
 def min_fde(
@@ -138,19 +134,16 @@ def min_fde(
     Arguments as :func:`min_ade`."""
     _check_select(select)
     _check_final(final)
-    p = check_pred(pred)
-    g, v = check_gt_valid(gt, valid, p.shape[0], p.shape[2])
-    p, _ = select_modes(p, check_prob(prob, p.shape[0], p.shape[1]), k)
+    p, g, v = prepare(pred, gt, valid, prob, k)
     ade, fde = _ade_fde(errors(p, g), v, final)
-    return nan_min(fde, axis=1) if select == "fde" else _best(fde, ade)
+    return _min_of("fde", ade, fde, select)
 
 
 def horizon_steps(horizons_s: Sequence[float], dt: float, num_steps: int) -> list[int]:
     """0-based step indices of horizons (s): ``round(h / dt) - 1`` (1 s at dt 0.5 s -> step 1).
 
     Raises ``ValueError`` when a horizon is not a whole number of steps or lies beyond ``num_steps``."""
-    if not (dt > 0):
-        raise ValueError(f"'dt' must be positive seconds, got {dt!r}")
+    check_positive(dt, "dt", "seconds")
     out = []
     for h in horizons_s:
         r = h / dt
@@ -173,9 +166,7 @@ def fde_at_steps(
 ) -> F64:
     """ScePT's FDE@t: ``min_k e[a, k, t]`` at each requested 0-based step, **independently per step**
     (the minimising mode may differ between steps). Returns ``[A, S]`` (m), NaN where ``gt`` is invalid."""
-    p = check_pred(pred)
-    g, v = check_gt_valid(gt, valid, p.shape[0], p.shape[2])
-    p, _ = select_modes(p, check_prob(prob, p.shape[0], p.shape[1]), k)
+    p, g, v = prepare(pred, gt, valid, prob, k)
     st = np.asarray(list(steps), dtype=np.int64)
     if st.size and (st.min() < 0 or st.max() >= p.shape[2]):
         raise ValueError(f"'steps' must lie in [0, {p.shape[2] - 1}], got {st.tolist()}")
@@ -206,9 +197,7 @@ def scept_ade(
 ) -> F64:
     """ScePT's "ADE" per agent ``[A]``: ``min_k sqrt(sum_{valid t} e^2) / n_valid`` (m). Not the
     standard ADE: kept only to compare with numbers produced by ScePT's ``eval_loss``."""
-    p = check_pred(pred)
-    g, v = check_gt_valid(gt, valid, p.shape[0], p.shape[2])
-    p, _ = select_modes(p, check_prob(prob, p.shape[0], p.shape[1]), k)
+    p, g, v = prepare(pred, gt, valid, prob, k)
     e = errors(p, g)
     n = v.sum(axis=1)
     fro = np.sqrt((e**2 * v[:, None]).sum(axis=2)).min(axis=1)
@@ -232,19 +221,10 @@ def _t_ade_fde(e: Tensor, valid: Tensor, final: str) -> tuple[Tensor, Tensor]:
     return ade, fde
 
 
-def _t_best(metric: Tensor, ranker: Tensor) -> Tensor:
-    idx = t_nan_argmin(ranker, dim=1)
-    out = torch.gather(metric, 1, idx[:, None])[:, 0]
-    return torch.where(torch.isnan(ranker).all(dim=1), torch.full_like(out, float("nan")), out)
-
-
-def _t_prepare(
-    pred: Tensor, gt: Tensor, valid: Tensor | None, prob: Tensor | None, k: int | None
-) -> tuple[Tensor, Tensor, Tensor]:
-    p = t_check_pred(pred)
-    g, v = t_check_gt_valid(gt, valid, p)
-    p, _ = t_select_modes(p, t_check_prob(prob, p), k)
-    return p, g, v
+def _t_min_of(metric: Select, ade: Tensor, fde: Tensor, select: Select) -> Tensor:
+    """Torch counterpart of :func:`_min_of`."""
+    values, other = (ade, fde) if metric == "ade" else (fde, ade)
+    return t_nan_min(values, dim=1) if select == metric else t_pick_by_min(values, other)
 
 
 def torch_min_ade(
@@ -259,9 +239,9 @@ def torch_min_ade(
     """Torch version of :func:`min_ade` -> ``[A]``."""
     _check_select(select)
     _check_final(final)
-    p, g, v = _t_prepare(pred, gt, valid, prob, k)
+    p, g, v = t_prepare(pred, gt, valid, prob, k)
     ade, fde = _t_ade_fde(t_errors(p, g), v, final)
-    return t_nan_min(ade, dim=1) if select == "ade" else _t_best(ade, fde)
+    return _t_min_of("ade", ade, fde, select)
 
 
 def torch_min_fde(
@@ -276,9 +256,9 @@ def torch_min_fde(
     """Torch version of :func:`min_fde` -> ``[A]``."""
     _check_select(select)
     _check_final(final)
-    p, g, v = _t_prepare(pred, gt, valid, prob, k)
+    p, g, v = t_prepare(pred, gt, valid, prob, k)
     ade, fde = _t_ade_fde(t_errors(p, g), v, final)
-    return t_nan_min(fde, dim=1) if select == "fde" else _t_best(fde, ade)
+    return _t_min_of("fde", ade, fde, select)
 
 
 def torch_fde_at_steps(
@@ -290,7 +270,7 @@ def torch_fde_at_steps(
     k: int | None = None,
 ) -> Tensor:
     """Torch version of :func:`fde_at_steps` -> ``[A, S]``."""
-    p, g, v = _t_prepare(pred, gt, valid, prob, k)
+    p, g, v = t_prepare(pred, gt, valid, prob, k)
     st = torch.as_tensor(list(steps), dtype=torch.long, device=p.device)
     if st.numel() and (int(st.min()) < 0 or int(st.max()) >= p.shape[2]):
         raise ValueError(f"'steps' must lie in [0, {p.shape[2] - 1}], got {st.tolist()}")
@@ -302,7 +282,7 @@ def torch_scept_ade(
     pred: Tensor, gt: Tensor, valid: Tensor | None = None, prob: Tensor | None = None, k: int | None = None
 ) -> Tensor:
     """Torch version of :func:`scept_ade` -> ``[A]``."""
-    p, g, v = _t_prepare(pred, gt, valid, prob, k)
+    p, g, v = t_prepare(pred, gt, valid, prob, k)
     e = t_errors(p, g)
     n = v.sum(dim=1)
     fro = torch.sqrt((e**2 * v[:, None]).sum(dim=2)).min(dim=1).values
@@ -311,38 +291,53 @@ def torch_scept_ade(
 
 
 # ---------------------------------------------------------------------------------------- torchmetrics
-class MeanOverAgents(Metric):
+class MeanOverAgents(SumCountMetric):
     """Base class: accumulates a per-agent value (``[A]`` or ``[A, S]``) and returns its mean over the
     scored (finite) agents seen so far. ``agent_type`` restricts the metric to one :class:`AgentType`
     (then ``update`` needs ``agent_types``)."""
 
-    full_state_update = False
-    higher_is_better = False
-    is_differentiable = False
-    total: Tensor
-    count: Tensor
-
     def __init__(self, agent_type: AgentType | None = None, num_values: int | None = None, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
+        super().__init__(num_values=num_values, **kwargs)
         self.agent_type = None if agent_type is None else AgentType.parse(agent_type)
-        shape = () if num_values is None else (num_values,)
-        self.add_state("total", default=torch.zeros(shape, dtype=torch.float64), dist_reduce_fx="sum")
-        self.add_state("count", default=torch.zeros(shape, dtype=torch.float64), dist_reduce_fx="sum")
 
     def _accumulate(self, values: Tensor, agent_types: Tensor | None) -> None:
         keep = t_type_mask(agent_types, self.agent_type, values.shape[0], values.device)
-        v = values[keep].to(device=self.total.device, dtype=torch.float64)
-        ok = torch.isfinite(v)
-        self.total += torch.where(ok, v, torch.zeros_like(v)).sum(dim=0)
-        self.count += ok.sum(dim=0).to(torch.float64)
-
-    def compute(self) -> Tensor:
-        return torch.where(
-            self.count > 0, self.total / self.count.clamp_min(1.0), torch.full_like(self.total, float("nan"))
-        )
+        self._accumulate_finite(values[keep])
 
 
-class MinADE(MeanOverAgents):
+class _MarginalMetric(MeanOverAgents):
+    """A :class:`MeanOverAgents` fed per batch with ``(pred, gt, valid, prob, agent_types)``; subclasses
+    turn the batch into per-agent values ``[A]`` / ``[A, S]`` in :meth:`_per_agent`."""
+
+    def _per_agent(self, pred: Tensor, gt: Tensor, valid: Tensor | None, prob: Tensor | None) -> Tensor:
+        raise NotImplementedError
+
+    def update(
+        self,
+        pred: Tensor,
+        gt: Tensor,
+        valid: Tensor | None = None,
+        prob: Tensor | None = None,
+        agent_types: Tensor | None = None,
+    ) -> None:
+        """``pred [A, K, T, 2]`` (m), ``gt [A, T, 2]``, ``valid [A, T]`` bool, ``prob [A, K]`` or None,
+        ``agent_types [A]`` (needed when the metric is restricted to an ``agent_type``)."""
+        self._accumulate(self._per_agent(pred, gt, valid, prob), agent_types)
+
+
+class _MinDisplacement(_MarginalMetric):
+    """Shared state of :class:`MinADE` / :class:`MinFDE`: ``k``, ``select``, ``final`` (checked)."""
+
+    def __init__(
+        self, k: int | None, select: Select, final: FinalStep, agent_type: AgentType | None, **kwargs: Any
+    ) -> None:
+        _check_select(select)
+        _check_final(final)
+        super().__init__(agent_type=agent_type, **kwargs)
+        self.k, self.select, self.final = k, select, final
+
+
+class MinADE(_MinDisplacement):
     """minADE_k averaged over agents (m); see :func:`min_ade`."""
 
     def __init__(
@@ -353,23 +348,13 @@ class MinADE(MeanOverAgents):
         agent_type: AgentType | None = None,
         **kwargs: Any,
     ) -> None:
-        _check_select(select)
-        _check_final(final)
-        super().__init__(agent_type=agent_type, **kwargs)
-        self.k, self.select, self.final = k, select, final
+        super().__init__(k, select, final, agent_type, **kwargs)
 
-    def update(
-        self,
-        pred: Tensor,
-        gt: Tensor,
-        valid: Tensor | None = None,
-        prob: Tensor | None = None,
-        agent_types: Tensor | None = None,
-    ) -> None:
-        self._accumulate(torch_min_ade(pred, gt, valid, prob, self.k, self.select, self.final), agent_types)
+    def _per_agent(self, pred: Tensor, gt: Tensor, valid: Tensor | None, prob: Tensor | None) -> Tensor:
+        return torch_min_ade(pred, gt, valid, prob, self.k, self.select, self.final)
 
 
-class MinFDE(MeanOverAgents):
+class MinFDE(_MinDisplacement):
     """minFDE_k averaged over agents (m); see :func:`min_fde`."""
 
     def __init__(
@@ -380,23 +365,13 @@ class MinFDE(MeanOverAgents):
         agent_type: AgentType | None = None,
         **kwargs: Any,
     ) -> None:
-        _check_select(select)
-        _check_final(final)
-        super().__init__(agent_type=agent_type, **kwargs)
-        self.k, self.select, self.final = k, select, final
+        super().__init__(k, select, final, agent_type, **kwargs)
 
-    def update(
-        self,
-        pred: Tensor,
-        gt: Tensor,
-        valid: Tensor | None = None,
-        prob: Tensor | None = None,
-        agent_types: Tensor | None = None,
-    ) -> None:
-        self._accumulate(torch_min_fde(pred, gt, valid, prob, self.k, self.select, self.final), agent_types)
+    def _per_agent(self, pred: Tensor, gt: Tensor, valid: Tensor | None, prob: Tensor | None) -> Tensor:
+        return torch_min_fde(pred, gt, valid, prob, self.k, self.select, self.final)
 
 
-class FDEAtHorizons(MeanOverAgents):
+class FDEAtHorizons(_MarginalMetric):
     """ScePT-style FDE@t at several horizons; ``compute()`` returns ``[S]`` (m), one per horizon, each
     averaged over the agents valid at that step. See :func:`fde_at_steps`."""
 
@@ -411,31 +386,17 @@ class FDEAtHorizons(MeanOverAgents):
         super().__init__(agent_type=agent_type, num_values=len(horizons_s), **kwargs)
         self.horizons_s, self.dt, self.k = tuple(float(h) for h in horizons_s), float(dt), k
 
-    def update(
-        self,
-        pred: Tensor,
-        gt: Tensor,
-        valid: Tensor | None = None,
-        prob: Tensor | None = None,
-        agent_types: Tensor | None = None,
-    ) -> None:
+    def _per_agent(self, pred: Tensor, gt: Tensor, valid: Tensor | None, prob: Tensor | None) -> Tensor:
         steps = horizon_steps(self.horizons_s, self.dt, int(pred.shape[2]))
-        self._accumulate(torch_fde_at_steps(pred, gt, steps, valid, prob, self.k), agent_types)
+        return torch_fde_at_steps(pred, gt, steps, valid, prob, self.k)
 
 
-class ScePTADE(MeanOverAgents):
+class ScePTADE(_MarginalMetric):
     """ScePT's non-standard "ADE" averaged over agents (m); see :func:`scept_ade`."""
 
     def __init__(self, k: int | None = None, agent_type: AgentType | None = None, **kwargs: Any) -> None:
         super().__init__(agent_type=agent_type, **kwargs)
         self.k = k
 
-    def update(
-        self,
-        pred: Tensor,
-        gt: Tensor,
-        valid: Tensor | None = None,
-        prob: Tensor | None = None,
-        agent_types: Tensor | None = None,
-    ) -> None:
-        self._accumulate(torch_scept_ade(pred, gt, valid, prob, self.k), agent_types)
+    def _per_agent(self, pred: Tensor, gt: Tensor, valid: Tensor | None, prob: Tensor | None) -> Tensor:
+        return torch_scept_ade(pred, gt, valid, prob, self.k)

@@ -28,13 +28,13 @@ from simmf.metrics.common import (
     I64,
     GroupValues,
     check_gt_valid,
+    check_positive,
     check_pred,
     check_prob,
     errors,
     group_index,
     group_mean,
     nan_argmin,
-    nan_min,
     select_modes,
     t_check_gt_valid,
     t_check_pred,
@@ -43,7 +43,6 @@ from simmf.metrics.common import (
     t_group_index,
     t_group_mean,
     t_nan_argmin,
-    t_nan_min,
     t_select_modes,
     t_world_probabilities,
     world_probabilities,
@@ -55,7 +54,9 @@ from simmf.metrics.displacement import (
     _ade_fde,
     _check_final,
     _check_select,
+    _min_of,
     _t_ade_fde,
+    _t_min_of,
 )
 
 
@@ -83,12 +84,6 @@ def world_errors(
     return group_mean(ade, inv, groups.size), group_mean(fde, inv, groups.size), fde, inv, groups
 
 
-def _pick(metric: F64, ranker: F64) -> F64:
-    idx = nan_argmin(ranker, axis=1)
-    out = np.take_along_axis(metric, idx[:, None], axis=1)[:, 0]
-    return np.where(np.isnan(ranker).all(axis=1), np.nan, out)
-
-
 def joint_min_ade(
     pred: ArrayLike,
     gt: ArrayLike,
@@ -102,7 +97,7 @@ def joint_min_ade(
     """Joint minADE per group (m): ``pred [A, K, T, 2]``, ``gt [A, T, 2]``, ``group_ids [A]`` ints."""
     _check_select(select)
     w_ade, w_fde, _, _, groups = world_errors(pred, gt, group_ids, valid, prob, k, final)
-    return GroupValues(nan_min(w_ade, axis=1) if select == "ade" else _pick(w_ade, w_fde), groups)
+    return GroupValues(_min_of("ade", w_ade, w_fde, select), groups)
 
 
 def joint_min_fde(
@@ -118,7 +113,7 @@ def joint_min_fde(
     """Joint minFDE per group (m); ``select="ade"`` gives the world FDE of the min-worldADE world."""
     _check_select(select)
     w_ade, w_fde, _, _, groups = world_errors(pred, gt, group_ids, valid, prob, k, final)
-    return GroupValues(nan_min(w_fde, axis=1) if select == "fde" else _pick(w_fde, w_ade), groups)
+    return GroupValues(_min_of("fde", w_ade, w_fde, select), groups)
 
 
 def joint_miss_rate(
@@ -133,8 +128,7 @@ def joint_miss_rate(
 ) -> GroupValues:
     """AV2 actorMR per group: fraction (0..1) of members with FDE > ``threshold`` (m) in the min-worldFDE
     world."""
-    if not (threshold > 0):
-        raise ValueError(f"'threshold' must be positive metres, got {threshold!r}")
+    check_positive(threshold, "threshold", "metres")
     _, w_fde, fde, inv, groups = world_errors(pred, gt, group_ids, valid, prob, k, final)
     best = nan_argmin(w_fde, axis=1)  # [G]
     member_fde = np.take_along_axis(fde, best[inv][:, None], axis=1)[:, 0]  # [A]
@@ -163,12 +157,6 @@ def torch_world_errors(
     return t_group_mean(ade, inv, ng), t_group_mean(fde, inv, ng), fde, inv
 
 
-def _t_pick(metric: Tensor, ranker: Tensor) -> Tensor:
-    idx = t_nan_argmin(ranker, dim=1)
-    out = torch.gather(metric, 1, idx[:, None])[:, 0]
-    return torch.where(torch.isnan(ranker).all(dim=1), torch.full_like(out, float("nan")), out)
-
-
 def torch_joint_min_ade(
     pred: Tensor,
     gt: Tensor,
@@ -182,7 +170,7 @@ def torch_joint_min_ade(
     """Torch version of :func:`joint_min_ade` -> ``[G]`` (sorted unique group ids)."""
     _check_select(select)
     w_ade, w_fde, _, _ = torch_world_errors(pred, gt, group_ids, valid, prob, k, final)
-    return t_nan_min(w_ade, dim=1) if select == "ade" else _t_pick(w_ade, w_fde)
+    return _t_min_of("ade", w_ade, w_fde, select)
 
 
 def torch_joint_min_fde(
@@ -198,7 +186,7 @@ def torch_joint_min_fde(
     """Torch version of :func:`joint_min_fde` -> ``[G]``."""
     _check_select(select)
     w_ade, w_fde, _, _ = torch_world_errors(pred, gt, group_ids, valid, prob, k, final)
-    return t_nan_min(w_fde, dim=1) if select == "fde" else _t_pick(w_fde, w_ade)
+    return _t_min_of("fde", w_ade, w_fde, select)
 
 
 def torch_joint_miss_rate(
@@ -212,8 +200,7 @@ def torch_joint_miss_rate(
     final: FinalStep = "last_valid",
 ) -> Tensor:
     """Torch version of :func:`joint_miss_rate` -> ``[G]``."""
-    if not (threshold > 0):
-        raise ValueError(f"'threshold' must be positive metres, got {threshold!r}")
+    check_positive(threshold, "threshold", "metres")
     _, w_fde, fde, inv = torch_world_errors(pred, gt, group_ids, valid, prob, k, final)
     best = t_nan_argmin(w_fde, dim=1)
     member = torch.gather(fde, 1, best[inv][:, None])[:, 0]
@@ -223,7 +210,8 @@ def torch_joint_miss_rate(
 
 # ---------------------------------------------------------------------------------------- torchmetrics
 class _JointMetric(MeanOverAgents):
-    """Mean over groups of a per-group value; group ids are local to one ``update`` call."""
+    """Mean over groups of a per-group value; group ids are local to one ``update`` call. Subclasses
+    compute the per-group values ``[G]`` in :meth:`_per_group`."""
 
     def __init__(self, k: int | None, select: Select | None, final: FinalStep, **kwargs: Any) -> None:
         if select is not None:
@@ -231,6 +219,23 @@ class _JointMetric(MeanOverAgents):
         _check_final(final)
         super().__init__(agent_type=None, **kwargs)
         self.k, self.select, self.final = k, select, final
+
+    def _per_group(
+        self, pred: Tensor, gt: Tensor, group_ids: Tensor, valid: Tensor | None, prob: Tensor | None
+    ) -> Tensor:
+        raise NotImplementedError
+
+    def update(
+        self,
+        pred: Tensor,
+        gt: Tensor,
+        group_ids: Tensor,
+        valid: Tensor | None = None,
+        prob: Tensor | None = None,
+    ) -> None:
+        """``pred [A, K, T, 2]`` (m), ``gt [A, T, 2]``, ``group_ids [A]`` ints, ``valid [A, T]`` bool,
+        ``prob [A, K]`` or None."""
+        self._accumulate_finite(self._per_group(pred, gt, group_ids, valid, prob))
 
 
 class JointMinADE(_JointMetric):
@@ -241,16 +246,11 @@ class JointMinADE(_JointMetric):
     ) -> None:
         super().__init__(k, select, final, **kwargs)
 
-    def update(
-        self,
-        pred: Tensor,
-        gt: Tensor,
-        group_ids: Tensor,
-        valid: Tensor | None = None,
-        prob: Tensor | None = None,
-    ) -> None:
+    def _per_group(
+        self, pred: Tensor, gt: Tensor, group_ids: Tensor, valid: Tensor | None, prob: Tensor | None
+    ) -> Tensor:
         sel: Select = "ade" if self.select is None else self.select
-        self._accumulate(torch_joint_min_ade(pred, gt, group_ids, valid, prob, self.k, sel, self.final), None)
+        return torch_joint_min_ade(pred, gt, group_ids, valid, prob, self.k, sel, self.final)
 
 
 class JointMinFDE(_JointMetric):
@@ -261,16 +261,11 @@ class JointMinFDE(_JointMetric):
     ) -> None:
         super().__init__(k, select, final, **kwargs)
 
-    def update(
-        self,
-        pred: Tensor,
-        gt: Tensor,
-        group_ids: Tensor,
-        valid: Tensor | None = None,
-        prob: Tensor | None = None,
-    ) -> None:
+    def _per_group(
+        self, pred: Tensor, gt: Tensor, group_ids: Tensor, valid: Tensor | None, prob: Tensor | None
+    ) -> Tensor:
         sel: Select = "fde" if self.select is None else self.select
-        self._accumulate(torch_joint_min_fde(pred, gt, group_ids, valid, prob, self.k, sel, self.final), None)
+        return torch_joint_min_fde(pred, gt, group_ids, valid, prob, self.k, sel, self.final)
 
 
 class JointMissRate(_JointMetric):
@@ -282,14 +277,7 @@ class JointMissRate(_JointMetric):
         super().__init__(k, None, final, **kwargs)
         self.threshold = float(threshold)
 
-    def update(
-        self,
-        pred: Tensor,
-        gt: Tensor,
-        group_ids: Tensor,
-        valid: Tensor | None = None,
-        prob: Tensor | None = None,
-    ) -> None:
-        self._accumulate(
-            torch_joint_miss_rate(pred, gt, group_ids, valid, prob, self.k, self.threshold, self.final), None
-        )
+    def _per_group(
+        self, pred: Tensor, gt: Tensor, group_ids: Tensor, valid: Tensor | None, prob: Tensor | None
+    ) -> Tensor:
+        return torch_joint_miss_rate(pred, gt, group_ids, valid, prob, self.k, self.threshold, self.final)

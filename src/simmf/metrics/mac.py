@@ -43,10 +43,12 @@ from simmf.metrics.common import (
     _to_numpy,
     check_gt_valid,
     check_per_agent,
+    check_positive,
     check_pred,
     check_prob,
     group_index,
     group_mean,
+    mean_finite,
     nan_min,
     select_modes,
     t_check_gt_valid,
@@ -54,6 +56,7 @@ from simmf.metrics.common import (
     t_check_prob,
     t_group_index,
     t_group_mean,
+    t_nan_min,
     t_select_modes,
     t_world_probabilities,
     world_probabilities,
@@ -134,6 +137,7 @@ def _resolve_steps(steps: StepSpec, t: int) -> I64:
 
 
 def _check_heading_speed(heading: ArrayLike, speed: ArrayLike, a: int, t: int) -> tuple[F64, F64]:
+    """``(heading [A, T] rad, speed [A] m/s)``; an ``[A]`` heading is repeated over the ``T`` steps."""
     h = _to_numpy(heading).astype(np.float64, copy=False)
     if h.shape == (a,):
         h = np.broadcast_to(h[:, None], (a, t))
@@ -145,12 +149,27 @@ def _check_heading_speed(heading: ArrayLike, speed: ArrayLike, a: int, t: int) -
     return h, sp
 
 
+def _prepare(
+    pred: ArrayLike, gt: ArrayLike, heading: ArrayLike, speed: ArrayLike, valid: ArrayLike | None
+) -> tuple[F64, F64, B, F64, F64]:
+    """Checked ``(pred [A, K, T, 2], gt [A, T, 2], valid [A, T], heading [A, T], speed [A])``."""
+    p = check_pred(pred)
+    a, _, t, _ = p.shape
+    g, v = check_gt_valid(gt, valid, a, t)
+    h, sp = _check_heading_speed(heading, speed, a, t)
+    return p, g, v, h, sp
+
+
+def _agent_misses(hit: B, scored: B) -> F64:
+    """Per-agent best-of-N miss ``[A]`` (1 / 0, NaN unscored) from mode hits ``[A, k]``."""
+    return np.where(scored, (~hit.any(axis=1)).astype(np.float64), np.nan)
+
+
 def _mode_hits(
     pred: F64, gt: F64, valid: B, heading: F64, speed: F64, dt: float, st: I64, thresholds: ThresholdSpec
 ) -> tuple[B, B]:
     """``(hit [A, k], scored [A])`` for selected modes ``pred [A, k, T, 2]``."""
-    if not (dt > 0):
-        raise ValueError(f"'dt' must be positive seconds, got {dt!r}")
+    check_positive(dt, "dt", "seconds")
     lat_thr, lon_thr = mac_thresholds((st + 1) * dt, speed, thresholds)  # [A, S]
     d = pred[:, :, st] - gt[:, None, st]  # [A, k, S, 2]
     c, s = np.cos(heading[:, st])[:, None], np.sin(heading[:, st])[:, None]
@@ -183,13 +202,11 @@ def mac_misses(
         steps: evaluated steps: None (last step), ``"all"``, an int or a sequence of 0-based ints.
         thresholds: ``"waymo"``, ``"paper"`` or ``(eta_s, lat_m, lon_m)`` anchors (module doc).
     """
-    p = check_pred(pred)
+    p, g, v, h, sp = _prepare(pred, gt, heading, speed, valid)
     a, num_modes, t, _ = p.shape
-    g, v = check_gt_valid(gt, valid, a, t)
-    h, sp = _check_heading_speed(heading, speed, a, t)
     p, _ = select_modes(p, check_prob(prob, a, num_modes), k)
     hit, scored = _mode_hits(p, g, v, h, sp, dt, _resolve_steps(steps, t), thresholds)
-    return np.where(scored, (~hit.any(axis=1)).astype(np.float64), np.nan)
+    return _agent_misses(hit, scored)
 
 
 def mac_per_group(
@@ -208,10 +225,8 @@ def mac_per_group(
 ) -> GroupValues:
     """Fraction (0..1) of missing members per clique ``[G]`` (sorted unique ``group_ids``); NaN when a
     clique has no scored member. ``joint=True``: the best joint world per clique (module doc)."""
-    p = check_pred(pred)
+    p, g, v, h, sp = _prepare(pred, gt, heading, speed, valid)
     a, num_modes, t, _ = p.shape
-    g, v = check_gt_valid(gt, valid, a, t)
-    h, sp = _check_heading_speed(heading, speed, a, t)
     inv, groups = group_index(group_ids, a)
     pr = check_prob(prob, a, num_modes)
     if joint:
@@ -220,8 +235,7 @@ def mac_per_group(
     p, _ = select_modes(p, pr, k)
     hit, scored = _mode_hits(p, g, v, h, sp, dt, _resolve_steps(steps, t), thresholds)
     if not joint:
-        miss = np.where(scored, (~hit.any(axis=1)).astype(np.float64), np.nan)
-        return GroupValues(group_mean(miss, inv, groups.size), groups)
+        return GroupValues(group_mean(_agent_misses(hit, scored), inv, groups.size), groups)
     miss_world = np.where(scored[:, None], (~hit).astype(np.float64), np.nan)  # [A, k]
     per_world = group_mean(miss_world, inv, groups.size)  # [G, k]
     return GroupValues(nan_min(per_world, axis=1), groups)
@@ -243,8 +257,7 @@ def mean_average_count(
 ) -> float:
     """mAC in percent (0..100): ``100 x`` mean over scored cliques of :func:`mac_per_group`."""
     vals = mac_per_group(pred, gt, group_ids, heading, speed, dt, valid, prob, k, steps, thresholds, joint).values
-    ok = np.isfinite(vals)
-    return float(100.0 * vals[ok].mean()) if ok.any() else float("nan")
+    return 100.0 * mean_finite(vals)
 
 
 # ---------------------------------------------------------------------------------------- torch
@@ -258,8 +271,7 @@ def _t_mode_hits(
     steps: StepSpec,
     thresholds: ThresholdSpec,
 ) -> tuple[Tensor, Tensor]:
-    if not (dt > 0):
-        raise ValueError(f"'dt' must be positive seconds, got {dt!r}")
+    check_positive(dt, "dt", "seconds")
     t = pred.shape[2]
     st_np = _resolve_steps(steps, t)
     lat_b, lon_b = base_thresholds((st_np + 1) * dt, thresholds)
@@ -276,6 +288,16 @@ def _t_mode_hits(
     ok = (lat.abs() <= lat_thr[:, None]) & (lon.abs() <= lon_thr[:, None])
     vs = valid[:, st][:, None]
     return (ok | ~vs).all(dim=2), valid[:, st].any(dim=1)
+
+
+def _t_prepare(
+    pred: Tensor, gt: Tensor, heading: Tensor, speed: Tensor, valid: Tensor | None
+) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    """Torch counterpart of :func:`_prepare`."""
+    p = t_check_pred(pred)
+    g, v = t_check_gt_valid(gt, valid, p)
+    h, sp = _t_heading_speed(heading, speed, p)
+    return p, g, v, h, sp
 
 
 def _t_heading_speed(heading: Tensor, speed: Tensor, p: Tensor) -> tuple[Tensor, Tensor]:
@@ -306,9 +328,7 @@ def torch_mac_misses(
     thresholds: ThresholdSpec = "waymo",
 ) -> Tensor:
     """Torch version of :func:`mac_misses` -> ``[A]``."""
-    p = t_check_pred(pred)
-    g, v = t_check_gt_valid(gt, valid, p)
-    h, sp = _t_heading_speed(heading, speed, p)
+    p, g, v, h, sp = _t_prepare(pred, gt, heading, speed, valid)
     p, _ = t_select_modes(p, t_check_prob(prob, p), k)
     hit, scored = _t_mode_hits(p, g, v, h, sp, dt, steps, thresholds)
     miss = (~hit.any(dim=1)).to(p.dtype)
@@ -330,9 +350,7 @@ def torch_mac_per_group(
     joint: bool = False,
 ) -> Tensor:
     """Torch version of :func:`mac_per_group` -> ``[G]`` miss fractions (sorted unique group ids)."""
-    p = t_check_pred(pred)
-    g, v = t_check_gt_valid(gt, valid, p)
-    h, sp = _t_heading_speed(heading, speed, p)
+    p, g, v, h, sp = _t_prepare(pred, gt, heading, speed, valid)
     inv, ng = t_group_index(group_ids.to(p.device), p.shape[0])
     pr = t_check_prob(prob, p)
     if joint:
@@ -346,8 +364,7 @@ def torch_mac_per_group(
         return t_group_mean(miss, inv, ng)
     miss_world = torch.where(scored[:, None], (~hit).to(p.dtype), nan)
     per_world = t_group_mean(miss_world, inv, ng)
-    best = torch.nan_to_num(per_world, nan=float("inf")).min(dim=1).values
-    return torch.where(torch.isnan(per_world).all(dim=1), nan, best)
+    return t_nan_min(per_world, dim=1)
 
 
 class MeanAverageCount(MeanOverAgents):
@@ -377,12 +394,11 @@ class MeanAverageCount(MeanOverAgents):
         valid: Tensor | None = None,
         prob: Tensor | None = None,
     ) -> None:
-        self._accumulate(
+        self._accumulate_finite(
             torch_mac_per_group(
                 pred, gt, group_ids, heading, speed, self.dt, valid, prob, self.k, self.steps, self.thresholds,
                 self.joint,
-            ),
-            None,
+            )
         )
 
     def compute(self) -> Tensor:

@@ -18,18 +18,8 @@ import torch
 from numpy.typing import ArrayLike
 from torch import Tensor
 
-from simmf.metrics.common import (
-    F64,
-    check_gt_valid,
-    check_pred,
-    check_prob,
-    errors,
-    nan_min,
-    select_modes,
-    t_errors,
-    t_nan_min,
-)
-from simmf.metrics.displacement import FinalStep, MeanOverAgents, _ade_fde, _check_final, _t_ade_fde, _t_prepare
+from simmf.metrics.common import F64, check_positive, errors, nan_min, prepare, t_errors, t_nan_min, t_prepare
+from simmf.metrics.displacement import FinalStep, _ade_fde, _check_final, _MarginalMetric, _t_ade_fde
 from simmf.scene.types import AgentType
 
 MissMode = Literal["max_dist", "fde"]
@@ -38,8 +28,7 @@ MissMode = Literal["max_dist", "fde"]
 def _check_mode(mode: str, threshold: float) -> None:
     if mode not in ("max_dist", "fde"):
         raise ValueError(f"'mode' must be 'max_dist' (nuScenes) or 'fde' (Argoverse 2), got {mode!r}")
-    if not (threshold > 0):
-        raise ValueError(f"'threshold' must be positive metres, got {threshold!r}")
+    check_positive(threshold, "threshold", "metres")
 
 
 def miss_rate(
@@ -61,9 +50,7 @@ def miss_rate(
     """
     _check_mode(mode, threshold)
     _check_final(final)
-    p = check_pred(pred)
-    g, v = check_gt_valid(gt, valid, p.shape[0], p.shape[2])
-    p, _ = select_modes(p, check_prob(prob, p.shape[0], p.shape[1]), k)
+    p, g, v = prepare(pred, gt, valid, prob, k)
     e = errors(p, g)
     scored = v.any(axis=1)
     if mode == "max_dist":
@@ -90,7 +77,7 @@ def torch_miss_rate(
     """Torch version of :func:`miss_rate` -> ``[A]``."""
     _check_mode(mode, threshold)
     _check_final(final)
-    p, g, v = _t_prepare(pred, gt, valid, prob, k)
+    p, g, v = t_prepare(pred, gt, valid, prob, k)
     e = t_errors(p, g)
     scored = v.any(dim=1)
     if mode == "max_dist":
@@ -105,10 +92,8 @@ def torch_miss_rate(
     return torch.where(scored, out, torch.full_like(out, float("nan")))
 
 
-class MissRate(MeanOverAgents):
+class MissRate(_MarginalMetric):
     """Miss rate (fraction in [0, 1]) over agents; see :func:`miss_rate`."""
-
-    higher_is_better = False
 
     def __init__(
         self,
@@ -124,14 +109,5 @@ class MissRate(MeanOverAgents):
         super().__init__(agent_type=agent_type, **kwargs)
         self.k, self.mode, self.threshold, self.final = k, mode, float(threshold), final
 
-    def update(
-        self,
-        pred: Tensor,
-        gt: Tensor,
-        valid: Tensor | None = None,
-        prob: Tensor | None = None,
-        agent_types: Tensor | None = None,
-    ) -> None:
-        self._accumulate(
-            torch_miss_rate(pred, gt, valid, prob, self.k, self.mode, self.threshold, self.final), agent_types
-        )
+    def _per_agent(self, pred: Tensor, gt: Tensor, valid: Tensor | None, prob: Tensor | None) -> Tensor:
+        return torch_miss_rate(pred, gt, valid, prob, self.k, self.mode, self.threshold, self.final)

@@ -17,13 +17,22 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import torch
 from numpy.typing import ArrayLike
 from torch import Tensor
-from torchmetrics import Metric
 
 from simmf.maps.vector_map import VectorMap
-from simmf.metrics.common import F64, B, _to_numpy, check_per_agent, check_pred, check_prob, select_modes
+from simmf.metrics.common import (
+    F64,
+    B,
+    SumCountMetric,
+    _to_numpy,
+    check_per_agent,
+    check_positive,
+    check_pred,
+    check_prob,
+    mean_finite,
+    select_modes,
+)
 from simmf.scene.types import AgentType
 
 
@@ -33,8 +42,7 @@ def sample_paths(
     """Points ``[A, K, S, 2]`` sampled along each predicted path ``[A, K, T, 2]`` (see module doc)."""
     p = check_pred(pred)
     a, k = p.shape[:2]
-    if not (spacing > 0):
-        raise ValueError(f"'spacing' must be positive metres, got {spacing!r}")
+    check_positive(spacing, "spacing", "metres")
     if start_xy is not None:
         s = _to_numpy(start_xy).astype(np.float64)
         if s.shape != (a, 2) or not np.isfinite(s).all():
@@ -110,20 +118,12 @@ def offroad_rate(
     types: Sequence[AgentType] = (AgentType.VEHICLE,),
 ) -> float:
     """Mean of :func:`offroad_rate_per_agent` over the evaluated agents (NaN when there are none)."""
-    v = offroad_rate_per_agent(pred, vmap, agent_types, prob, k, start_xy, spacing, types)
-    ok = np.isfinite(v)
-    return float(v[ok].mean()) if ok.any() else float("nan")
+    return mean_finite(offroad_rate_per_agent(pred, vmap, agent_types, prob, k, start_xy, spacing, types))
 
 
-class OffRoadRate(Metric):
+class OffRoadRate(SumCountMetric):
     """Off-road rate accumulated over batches (one map per ``update``). The geometry runs on the host
     (shapely); tensors are moved to the CPU. See :func:`offroad_rate_per_agent`."""
-
-    full_state_update = False
-    higher_is_better = False
-    is_differentiable = False
-    total: Tensor
-    count: Tensor
 
     def __init__(
         self,
@@ -134,8 +134,6 @@ class OffRoadRate(Metric):
     ) -> None:
         super().__init__(**kwargs)
         self.k, self.spacing, self.types = k, float(spacing), tuple(AgentType.parse(t) for t in types)
-        self.add_state("total", default=torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
-        self.add_state("count", default=torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
 
     def update(
         self,
@@ -152,8 +150,3 @@ class OffRoadRate(Metric):
         ok = np.isfinite(v)
         self.total += float(v[ok].sum())
         self.count += float(ok.sum())
-
-    def compute(self) -> Tensor:
-        return torch.where(
-            self.count > 0, self.total / self.count.clamp_min(1.0), torch.full_like(self.total, float("nan"))
-        )
