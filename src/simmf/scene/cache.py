@@ -20,6 +20,7 @@ import json
 import os
 import tempfile
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -103,9 +104,13 @@ def save_scene(scene: Scene, path: str | os.PathLike[str]) -> Path:
     return write_npz(path, meta, {k: np.asarray(getattr(scene, k)) for k in _SCENE_ARRAYS})
 
 
-def load_scene(path: str | os.PathLike[str], vector_map: VectorMap | None = None) -> Scene:
-    """Read a scene file; attach ``vector_map`` (checked against the stored ``map_id``)."""
+def load_scene(path: str | os.PathLike[str], vector_map: VectorMap | None = None,
+               map_resolver: Callable[[str], VectorMap] | None = None) -> Scene:
+    """Read a scene file; attach ``vector_map`` (checked against the stored ``map_id``), or the map that
+    ``map_resolver(map_id)`` returns when the file names one."""
     meta, arrays = read_npz(path, SCENE_FORMAT)
+    if vector_map is None and map_resolver is not None and meta.get("map_id"):
+        vector_map = map_resolver(meta["map_id"])
     missing = [k for k in _SCENE_ARRAYS if k not in arrays]
     if missing:
         raise CacheError(f"{path}: scene file lacks arrays {missing}")

@@ -138,12 +138,7 @@ class DatasetDir:
 
     def load(self, split: str, item: int | str) -> Scene:
         sid = self.scene_ids(split)[item] if isinstance(item, int) else item
-        path = self.root / "scenes" / split / f"{safe_name(sid)}.npz"
-        from simmf.scene.cache import read_npz
-
-        meta, _ = read_npz(path, "simmf-scene")
-        vmap = self.get_map(meta["map_id"]) if meta.get("map_id") else None
-        return load_scene(path, vmap)
+        return load_scene(self.root / "scenes" / split / f"{safe_name(sid)}.npz", map_resolver=self.get_map)
 
     def iter(self, split: str) -> Iterator[Scene]:
         for sid in self.scene_ids(split):

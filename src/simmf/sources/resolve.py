@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from simmf.scene.cache import CacheError, load_scene, read_npz
+from simmf.scene.cache import CacheError, load_scene
 from simmf.scene.scene import Scene
 from simmf.sources.dataset_dir import DatasetDir
 
@@ -35,7 +35,5 @@ def resolve_scene(spec: str, split: str | None = None, index: int | str = 0) -> 
         return ds.load(sp, int(index) if isinstance(index, str) and index.isdigit() else index)
     for parent in p.resolve().parents:
         if (parent / "manifest.json").is_file():
-            meta, _ = read_npz(p, "simmf-scene")
-            ds = DatasetDir(parent)
-            return load_scene(p, ds.get_map(meta["map_id"]) if meta.get("map_id") else None)
+            return load_scene(p, map_resolver=DatasetDir(parent).get_map)
     return load_scene(p)
