@@ -98,7 +98,10 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
         write_report(ev, out / scene, ds, title=f"ETH/UCY {scene} (leave-one-out)")
         per_scene[scene] = {k: v for k, v in ev.items() if k != "examples"}
     table = eth_ucy_table(per_scene, [s for s in scenes])
-    meta = {"date": datetime.date.today().isoformat(), "machine": f"{platform.machine()}, {platform.processor()}",
+    import os
+
+    meta = {"date": datetime.date.today().isoformat(),
+            "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()}",
             "training_seconds": timing}
     windows = {s: per_scene[s]["protocol"]["scored_agents"] for s in per_scene}
     md = "\n".join([
