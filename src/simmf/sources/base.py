@@ -81,7 +81,8 @@ def require_dir(root: Path, what: str) -> Path:
 
 # ------------------------------------------------------------------------------ shared kinematics
 def backward_velocity(
-    positions: NDArray[np.floating[Any]], valid: NDArray[np.bool_], timestamps: NDArray[np.floating[Any]]
+    positions: NDArray[np.floating[Any]], valid: NDArray[np.bool_], timestamps: NDArray[np.floating[Any]],
+    max_gap_s: float | None = None,
 ) -> NDArray[np.float64]:
     """Causal velocities (m/s) from positions by backward differences.
 
@@ -89,7 +90,8 @@ def backward_velocity(
     at ``t`` is ``(p[i, t] - p[i, s]) / (time[t] - time[s])`` with ``s`` the latest valid timestep
     before ``t`` (``t - 1`` when the track has no gap). It never looks at timesteps after ``t``
     (central differences, e.g. ``np.gradient``, leak the future into the present state: the
-    Trajectron++ issue #53 bug). The first valid sample of each track has no past: its velocity is 0.
+    Trajectron++ issue #53 bug). The first valid sample of each track has no past: its velocity is 0,
+    as is the first sample after a gap longer than ``max_gap_s`` seconds (when given).
     Invalid entries are 0. Returns ``[N, T, 2]``.
     """
     p = np.asarray(positions, dtype=np.float64)
@@ -106,7 +108,12 @@ def backward_velocity(
     ok = v & (prev >= 0)
     ii, tt = np.nonzero(ok)
     ss = prev[ii, tt]
-    out[ii, tt] = (p[ii, tt] - p[ii, ss]) / (ts[tt] - ts[ss])[:, None]
+    gap = ts[tt] - ts[ss]
+    keep = gap > 0
+    if max_gap_s is not None:
+        keep &= gap <= max_gap_s + 1e-9
+    ii, tt, ss, gap = ii[keep], tt[keep], ss[keep], gap[keep]
+    out[ii, tt] = (p[ii, tt] - p[ii, ss]) / gap[:, None]
     return out
 
 

@@ -73,7 +73,7 @@ from simmf.maps.geometry import project_to_segments
 from simmf.maps.vector_map import VectorMap
 from simmf.scene.scene import Scene
 from simmf.scene.types import AgentType
-from simmf.sources.base import DropCounter, SourceError, require_dir
+from simmf.sources.base import DropCounter, SourceError, backward_velocity, require_dir
 
 F64 = NDArray[np.float64]
 
@@ -201,25 +201,7 @@ def backward_velocities(
     ``k``, provided ``t[k] - t[j] <= max_gap_s``; otherwise (first observation, or after a longer gap)
     it is 0. No future position is used. Returns ``[N, T, 2]``; invalid steps are 0.
     """
-    p = np.asarray(positions, dtype=np.float64)
-    v = np.asarray(valid, dtype=bool)
-    t = np.asarray(times, dtype=np.float64)
-    n, nt = v.shape
-    out = np.zeros((n, nt, 2))
-    if nt < 2 or n == 0:
-        return out
-    idx = np.where(v, np.arange(nt)[None, :], -1)
-    last = np.maximum.accumulate(idx, axis=1)  # last valid index <= k
-    prev = np.concatenate([np.full((n, 1), -1), last[:, :-1]], axis=1)  # last valid index < k
-    ok = v & (prev >= 0)
-    prev_c = np.where(ok, prev, 0)
-    dt = t[None, :] - t[prev_c]
-    ok &= dt <= max_gap_s + 1e-9
-    ok &= dt > 0
-    rows = np.arange(n)[:, None]
-    dp = p - p[rows, prev_c]
-    out[ok] = dp[ok] / dt[ok][:, None]
-    return out
+    return backward_velocity(positions, valid, times, max_gap_s)
 
 
 def dedupe_polyline(points: NDArray[np.floating[Any]], tol: float = 1e-6) -> F64:
