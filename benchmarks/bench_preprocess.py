@@ -40,6 +40,7 @@ DATASETS: dict[str, tuple[str, dict[str, Any]]] = {
     "argoverse2": ("argoverse2-motion-forecasting", {}),
     "interaction": ("interaction", {}),
     "eth_ucy": ("eth-ucy", {"test_scene": "zara1"}),
+    "scenarionet": ("nuscenes-mini-scenarionet", {}),
 }
 
 
