@@ -276,20 +276,30 @@ def ablate(
 @app.command()
 @user_errors
 def benchmark(
-    name: Annotated[str, typer.Argument(help="eth-ucy")],
+    name: Annotated[str, typer.Argument(help="eth-ucy, interaction or nuscenes-mini")],
     root: Annotated[Path, typer.Option(help="dataset root (e.g. ../shared/data/eth-ucy)")],
     out: Annotated[Path, typer.Option(help="output directory")] = Path("runs/benchmark"),
-    scenes: Annotated[str, typer.Option(help="comma list of leave-one-out test scenes")] = "eth,hotel,univ,zara1,zara2",
-    variants: Annotated[str, typer.Option(help="comma list of model variants")] = "simmf,scept",
+    scenes: Annotated[str, typer.Option(help="eth-ucy: comma list of leave-one-out test scenes")] =
+    "eth,hotel,univ,zara1,zara2",
+    variants: Annotated[str | None, typer.Option(
+        help="comma list of model variants (default: simmf,scept for eth-ucy; all ablation variants else)")] = None,
+    eval_stride: Annotated[int, typer.Option(help="interaction / nuscenes-mini: evaluate every k-th timestep")] = 1,
     overrides: Annotated[list[str] | None, typer.Argument(help="train config overrides key=value")] = None,
 ) -> None:
     """Results on real data next to published numbers (trains, evaluates, writes markdown + JSON + plots)."""
-    if name.replace("_", "-") != "eth-ucy":
-        raise ValueError(f"unknown benchmark {name!r}; available: eth-ucy")
-    from simmf.evaluation.benchmarks import run_eth_ucy
+    from simmf.evaluation.ablation import VARIANTS
+    from simmf.evaluation.benchmarks import DATASET_BENCHMARKS, run_dataset_benchmark, run_eth_ucy
 
-    res = run_eth_ucy(root, out / "eth_ucy", [s.strip() for s in scenes.split(",") if s.strip()],
-                      [v.strip() for v in variants.split(",") if v.strip()], list(overrides or []))
+    key = name.replace("_", "-").lower()
+    var = [v.strip() for v in variants.split(",") if v.strip()] if variants else None
+    if key == "eth-ucy":
+        res = run_eth_ucy(root, out / "eth_ucy", [s.strip() for s in scenes.split(",") if s.strip()],
+                          var or ["simmf", "scept"], list(overrides or []))
+    elif key in DATASET_BENCHMARKS:
+        res = run_dataset_benchmark(key, root, out / key.replace("-", "_"), var or list(VARIANTS),
+                                    list(overrides or []), eval_stride=eval_stride)
+    else:
+        raise ValueError(f"unknown benchmark {name!r}; available: eth-ucy, {', '.join(DATASET_BENCHMARKS)}")
     typer.echo(res["markdown"])
 
 

@@ -20,12 +20,12 @@ scept     scept        scept          all of S, T, A (the ScePT baseline, same c
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from simmf.cliques.config import CliqueConfig
-from simmf.evaluation.evaluator import evaluate
+from simmf.evaluation.evaluator import NUM_SAMPLES, evaluate
 from simmf.evaluation.forecasters import Forecaster, KinematicForecaster, ModelForecaster
 from simmf.evaluation.report import fmt, markdown_table, write_json, write_report
 from simmf.sources.dataset_dir import DatasetDir
@@ -68,9 +68,13 @@ def run_ablation(data_root: str | Path, out_dir: str | Path, variants: Sequence[
                  train_preset: str = "synthetic", overrides: Sequence[str] = (), eval_split: str = "test",
                  eval_stride: int = 4, max_eval_samples: int | None = None, num_modes: int = 10,
                  baselines: Sequence[str] = ("cv", "ctrv"), progress: bool = True, pictures: int = 3,
-                 title: str = "simmf ablation") -> dict[str, Any]:
+                 title: str = "simmf ablation", num_samples: Sequence[int] = NUM_SAMPLES,
+                 extra_tables: Callable[[dict[str, Any]], str] | None = None) -> dict[str, Any]:
     """Train every variant in ``variants`` then evaluate all on ``eval_split``; writes ``out_dir/report.md``,
-    ``metrics.json``, plots and per-variant training directories. Returns the evaluation dict."""
+    ``metrics.json``, plots and per-variant training directories. Returns the evaluation dict.
+
+    ``num_samples`` are the N of the best-of-N metrics; ``extra_tables(evaluation)`` returns markdown
+    put at the top of the report's extra section (a benchmark's headline table)."""
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
         raise ValueError(f"unknown ablation variant(s) {unknown}; known {list(VARIANTS)}")
@@ -99,13 +103,15 @@ def run_ablation(data_root: str | Path, out_dir: str | Path, variants: Sequence[
     for b in baselines:
         forecasters.append(KinematicForecaster(b, horizon, hist))
     ev = evaluate(forecasters, ds, eval_split, hist, horizon, eval_stride, max_eval_samples, progress=progress,
-                  keep_samples=pictures)
+                  keep_samples=pictures, num_samples=num_samples)
     ev["training"] = training
     rows = [[v, t["epochs"], t["steps"], t["train_samples"], t["parameters"], t["wall_time_s"]]
             for v, t in training.items()]
     train_md = "**Training** (same data, seed and schedule for every variant)\n\n" + markdown_table(
         rows, ["variant", "epochs", "steps", "train samples", "parameters", "wall time (s)"])
-    write_report(ev, out, ds, title=title, extra_md=ablation_tables(ev) + "\n\n" + train_md)
+    head = extra_tables(ev) if extra_tables is not None else ""
+    md = "\n\n".join(x for x in (head, ablation_tables(ev), train_md) if x)
+    write_report(ev, out, ds, title=title, extra_md=md)
     write_json(out / "metrics.json", {k: v for k, v in ev.items() if k != "examples"})
     return ev
 

@@ -5,10 +5,16 @@ dt 0.4 s, 8 observed and 12 predicted frames; every agent window with all 8 obse
 frames is scored (the Social-GAN count: 2,356 windows on zara1); best-of-20 minADE / minFDE in metres.
 Velocities come from past positions only (backward differences in the adapter), so there is no
 central-difference leak (Trajectron++ issue #53).
+
+INTERACTION and nuScenes-mini (:func:`run_dataset_benchmark`, specs in :data:`DATASET_BENCHMARKS`):
+preprocess with the stated protocol, train every ablation variant on the same data and budget,
+evaluate them next to the kinematic baselines on the held-out split, and write the headline table
+(FDE@1/2/3 s best of 3, minADE_6 / minFDE_6, mAC_6, collision rate) plus the ablation tables.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import platform
 import time
@@ -17,14 +23,17 @@ from pathlib import Path
 from typing import Any
 
 from simmf.cliques.config import CliqueConfig
-from simmf.evaluation.ablation import VARIANTS
+from simmf.evaluation.ablation import VARIANTS, ablation_tables, run_ablation
 from simmf.evaluation.evaluator import evaluate
 from simmf.evaluation.forecasters import Forecaster, KinematicForecaster, ModelForecaster
-from simmf.evaluation.report import fmt, markdown_table, write_json, write_report
+from simmf.evaluation.report import fmt, markdown_table, plot_grouped_bars, write_json, write_report
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.training.checkpoint import load_checkpoint
 from simmf.training.config import load_train_config
 from simmf.training.train import train
+
+#: The N of the best-of-N metrics in the INTERACTION / nuScenes-mini benchmarks (6: the AV2 / INTERACTION K).
+NUM_SAMPLES_BENCH: tuple[int, ...] = (1, 3, 5, 6, 10)
 
 ETH_UCY_SCENES: tuple[str, ...] = ("eth", "hotel", "univ", "zara1", "zara2")
 
@@ -43,12 +52,16 @@ def _avg(vals: Sequence[float]) -> float:
     return sum(vals) / len(vals) if vals else float("nan")
 
 
+def names_of(per_scene: dict[str, dict[str, Any]]) -> list[str]:
+    """The forecaster names of a per-scene result dict (those of its first scene)."""
+    return list(next(iter(per_scene.values()))["results"]) if per_scene else []
+
+
 def eth_ucy_table(per_scene: dict[str, dict[str, Any]], scenes: Sequence[str]) -> str:
     """Markdown: ours (per scene and the average over the scenes run) beside the published rows."""
     header = ["method", *scenes, "average"]
     rows: list[list[Any]] = []
-    names = list(next(iter(per_scene.values()))["results"]) if per_scene else []
-    for n in names:
+    for n in names_of(per_scene):
         ade = [per_scene[s]["results"][n]["min_ade_20"] for s in scenes if s in per_scene]
         fde = [per_scene[s]["results"][n]["min_fde_20"] for s in scenes if s in per_scene]
         cells = [f"{fmt(a)}/{fmt(f)}" for a, f in zip(ade, fde, strict=True)]
@@ -63,9 +76,11 @@ def eth_ucy_table(per_scene: dict[str, dict[str, Any]], scenes: Sequence[str]) -
 
 def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_UCY_SCENES,
                 variants: Sequence[str] = ("simmf", "scept"), overrides: Sequence[str] = (),
-                train_preset: str = "eth_ucy", progress: bool = True) -> dict[str, Any]:
+                train_preset: str = "eth_ucy", progress: bool = True,
+                max_eval_samples: int | None = None) -> dict[str, Any]:
     """Preprocess, train every variant, evaluate (best of 20) for each leave-one-out scene; write
-    ``out/eth_ucy.md`` / ``eth_ucy.json`` and a full report per scene."""
+    ``out/eth_ucy.md`` / ``eth_ucy.json`` and a full report per scene. ``max_eval_samples`` (a random
+    subset of test timesteps) is for smoke tests only: the protocol scores every window."""
     from simmf.sources.preprocess import preprocess
 
     out = Path(out)
@@ -92,24 +107,141 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
             hist, horizon = model.config.time.history_frames, model.config.time.horizon_steps
             fcs.append(ModelForecaster(model, CliqueConfig.preset(clique_preset, **cfg.clique_overrides), 20, v))
         fcs.append(KinematicForecaster("cv", horizon or 12, hist or 8))
-        ev = evaluate(fcs, ds, "test", hist or 8, horizon or 12, stride=1, full_history=True, num_samples=(20,),
-                      progress=progress, keep_samples=2)
+        ev = evaluate(fcs, ds, "test", hist or 8, horizon or 12, stride=1, max_samples=max_eval_samples,
+                      full_history=True, num_samples=(20,), progress=progress, keep_samples=2)
         ev["training_seconds"] = timing[scene]
         write_report(ev, out / scene, ds, title=f"ETH/UCY {scene} (leave-one-out)")
         per_scene[scene] = {k: v for k, v in ev.items() if k != "examples"}
     table = eth_ucy_table(per_scene, [s for s in scenes])
-    import os
-
-    meta = {"date": datetime.date.today().isoformat(),
-            "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()}",
-            "training_seconds": timing}
+    meta = {"date": datetime.date.today().isoformat(), "machine": _machine(), "training_seconds": timing}
     windows = {s: per_scene[s]["protocol"]["scored_agents"] for s in per_scene}
     md = "\n".join([
         "# ETH/UCY leave-one-out (best of 20 minADE/minFDE, m)", "",
         f"Run {meta['date']} on {meta['machine']}; scored windows per test scene: {windows}.", "",
         "Protocol: dt 0.4 s, 8 observed / 12 predicted frames, every window with all 20 frames, velocities from",
         "past positions only. Published rows are quoted from their papers (not re-run here).", "", table, ""])
-    (out / "eth_ucy.md").parent.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    bars: dict[str, dict[str, float]] = {f"{n} (this repo)": {s: per_scene[s]["results"][n]["min_fde_20"]
+                                                               for s in per_scene} for n in names_of(per_scene)}
+    bars |= {name.split(",")[0]: {s: vals[s][1] for s in per_scene} for name, vals in ETH_UCY_PUBLISHED.items()}
+    plot_grouped_bars(bars, out / "eth_ucy_fde.png", "minFDE_20 [m]", "ETH/UCY leave-one-out, best of 20")
+    md += "\n![eth_ucy_fde](eth_ucy_fde.png)\n"
     (out / "eth_ucy.md").write_text(md)
     write_json(out / "eth_ucy.json", {"per_scene": per_scene, "meta": meta})
     return {"per_scene": per_scene, "markdown": md}
+
+
+@dataclasses.dataclass(frozen=True)
+class DatasetBenchmark:
+    """One real-data benchmark: how to preprocess (``source`` + adapter ``options``), the train preset,
+    the evaluated split, and the protocol sentence printed beside every number."""
+
+    name: str
+    source: str
+    train_preset: str
+    eval_split: str
+    options: dict[str, Any]
+    protocol: str
+    headline_horizons_s: tuple[float, ...]
+    reference_title: str = ""
+    reference: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
+
+
+#: The paper's Table 2 (FDE in m at 1/2/3/4 s, full nuScenes trainval; quoted, not re-run here).
+PAPER_NUSCENES_TABLE2: dict[str, dict[str, float]] = {
+    "Trajectron++ (as quoted in the SIMMF paper)": {"1s": 0.07, "2s": 0.45, "3s": 1.14, "4s": 2.20},
+    "ScePT, best of 3 (SIMMF paper)": {"1s": 0.40, "2s": 0.80, "3s": 1.36, "4s": 2.14},
+    "SIMMF, best of 3 (SIMMF paper)": {"1s": 0.32, "2s": 0.48, "3s": 0.72, "4s": 1.18},
+}
+
+#: nuScenes v1.0-mini: mini_train minus scene-1100 (held out to select the checkpoint) -> mini_val.
+NUSCENES_MINI_BENCH_SPLITS: dict[str, list[str]] = {
+    "train": ["scene-0061", "scene-0553", "scene-0655", "scene-0757", "scene-0796", "scene-1077", "scene-1094"],
+    "val": ["scene-1100"],
+    "test": ["scene-0103", "scene-0916"],
+}
+
+DATASET_BENCHMARKS: dict[str, DatasetBenchmark] = {
+    "interaction": DatasetBenchmark(
+        name="interaction", source="interaction", train_preset="interaction", eval_split="test",
+        options={"dt": 0.5, "window_s": 8.0, "stride_s": 4.0},
+        protocol=("INTERACTION recordings split by location (test: DR_DEU_Roundabout_OF, val: DR_USA_Roundabout_SR, "
+                  "train: the other locations; the test location is never seen in training); resampled to 2 Hz; "
+                  "8 s windows every 4 s; 1 s observed (3 frames), 3 s predicted (6 steps); vehicles and "
+                  "pedestrians/bicycles (as pedestrians)."),
+        headline_horizons_s=(1.0, 2.0, 3.0)),
+    "nuscenes-mini": DatasetBenchmark(
+        name="nuscenes-mini", source="scenarionet", train_preset="nuscenes_mini", eval_split="test",
+        options={"target_dt": 0.5, "splits": NUSCENES_MINI_BENCH_SPLITS},
+        protocol=("nuScenes v1.0-mini (ScenarioNet conversion): trained on mini_train (7 scenes; scene-1100 held out "
+                  "for checkpoint selection), tested on mini_val (scene-0103, scene-0916); 2 Hz; 8 observed frames "
+                  "(3.5 s), 4 s predicted (8 steps); vehicles, pedestrians, cyclists. This is *mini*: 10 scenes, "
+                  "not comparable with the paper's full-trainval numbers, shown only as reference."),
+        headline_horizons_s=(1.0, 2.0, 3.0, 4.0),
+        reference_title="SIMMF paper, Table 2 (full nuScenes; FDE best of 3, m)",
+        reference=PAPER_NUSCENES_TABLE2),
+}
+
+HEADLINE_K = 6
+
+
+def headline_table(evaluation: dict[str, Any], bench: DatasetBenchmark) -> str:
+    """Markdown: FDE at the benchmark's horizons (best of 3), minADE_6 / minFDE_6, mAC_6, collision rate
+    (top-1 world) per forecaster, then the quoted reference rows (if any) on the shared horizons."""
+    res = evaluation["results"]
+    hz = [f"{h:g}s" for h in bench.headline_horizons_s]
+    header = ["forecaster", *[f"FDE@{h}" for h in hz], f"minADE_{HEADLINE_K}", f"minFDE_{HEADLINE_K}",
+              f"mAC_{HEADLINE_K} %", "collision %"]
+    rows = [[n, *[r.get(f"fde3@{h}", float("nan")) for h in hz], r[f"min_ade_{HEADLINE_K}"],
+             r[f"min_fde_{HEADLINE_K}"], r[f"mac_{HEADLINE_K}"], 100 * r["collision_rate"]] for n, r in res.items()]
+    md = (f"**{bench.name} headline** (m; FDE best of 3 as in the paper's Table 2; mAC = % of agents missed, "
+          "per clique then averaged)\n\n" + markdown_table(rows, header))
+    if bench.reference:
+        ref_rows = [[name, *[vals.get(h, float("nan")) for h in hz]] for name, vals in bench.reference.items()]
+        md += f"\n\n**{bench.reference_title}**\n\n" + markdown_table(ref_rows, ["method", *[f"FDE@{h}" for h in hz]])
+    return md
+
+
+def _machine() -> str:
+    import os
+
+    return f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()}"
+
+
+def run_dataset_benchmark(name: str, root: str | Path, out: str | Path, variants: Sequence[str] = tuple(VARIANTS),
+                          overrides: Sequence[str] = (), eval_stride: int = 1, max_eval_samples: int | None = None,
+                          progress: bool = True) -> dict[str, Any]:
+    """Preprocess ``name``'s dataset at ``root`` into ``out/cache``, train every variant (same preset,
+    data, seed and budget), evaluate all with the kinematic baselines on the held-out split, and write
+    ``out/report.md`` (headline + ablation tables, plots, pictures), ``out/<name>.md`` and
+    ``out/<name>.json``. Returns ``{"evaluation", "markdown"}``."""
+    from simmf.sources.preprocess import preprocess
+
+    if name not in DATASET_BENCHMARKS:
+        raise ValueError(f"unknown benchmark {name!r}; available: eth-ucy, {', '.join(DATASET_BENCHMARKS)}")
+    bench = DATASET_BENCHMARKS[name]
+    out = Path(out)
+    cache = out / "cache"
+    t0 = time.perf_counter()
+    summary = preprocess(bench.source, root, cache, progress=progress, **bench.options)
+    prep_s = time.perf_counter() - t0
+    ev = run_ablation(cache, out, variants, train_preset=bench.train_preset, overrides=overrides,
+                      eval_split=bench.eval_split, eval_stride=eval_stride, max_eval_samples=max_eval_samples,
+                      progress=progress, title=f"{name} benchmark", num_samples=(*NUM_SAMPLES_BENCH,),
+                      extra_tables=lambda e: f"Protocol: {bench.protocol}\n\n" + headline_table(e, bench))
+    meta = {"date": datetime.date.today().isoformat(), "machine": _machine(), "preprocess_seconds": prep_s,
+            "preprocess_summary": {k: v for k, v in summary.items()
+                                   if k in ("scenes", "splits", "agents_by_type", "dropped")},
+            "training": ev["training"], "protocol": bench.protocol, "overrides": list(overrides)}
+    trows = [[v, t["epochs"], t["steps"], t["wall_time_s"]] for v, t in ev["training"].items()]
+    md = "\n".join([
+        f"# {name} benchmark", "",
+        f"Run {meta['date']} on {meta['machine']}; scored agents: {ev['protocol']['scored_agents']} "
+        f"({ev['protocol']['agents_by_type']}) in {ev['protocol']['samples']} samples.", "",
+        f"Protocol: {bench.protocol}", "", headline_table(ev, bench), "",
+        ablation_tables(ev), "",
+        "**Training** (same preset, data, seed and wall-clock budget for every variant)", "",
+        markdown_table(trows, ["variant", "epochs", "steps", "wall time (s)"]), ""])
+    (out / f"{name}.md").write_text(md)
+    write_json(out / f"{name}.json", {"evaluation": {k: v for k, v in ev.items() if k != "examples"}, "meta": meta})
+    return {"evaluation": ev, "markdown": md}

@@ -160,3 +160,21 @@ def write_report(evaluation: dict[str, Any], out_dir: str | Path, ds: DatasetDir
     text = "\n".join(md) + "\n"
     atomic_write_bytes(out / "report.md", lambda f: f.write(text.encode()))
     return out / "report.md"
+
+
+def plot_grouped_bars(values: dict[str, dict[str, float]], out: Path, ylabel: str, title: str = "") -> Path:
+    """Grouped bars: one group per column key (e.g. test scene), one bar per row name (method);
+    missing values are left out."""
+    names = list(values)
+    groups = list(dict.fromkeys(g for v in values.values() for g in v))
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.2 * len(groups) + 3), 3.8), dpi=120)
+    w = 0.8 / max(len(names), 1)
+    for i, n in enumerate(names):
+        ax.bar(np.arange(len(groups)) + i * w, [values[n].get(g, np.nan) for g in groups], w, label=n)
+    ax.set_xticks(np.arange(len(groups)) + w * (len(names) - 1) / 2, groups)
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title)
+    ax.legend(fontsize=7)
+    ax.grid(axis="y", alpha=0.3)
+    return save_figure(fig, out)

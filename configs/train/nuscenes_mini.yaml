@@ -1,0 +1,21 @@
+# nuScenes v1.0-mini (ScenarioNet conversion) at 2 Hz: 8 observed frames (3.5 s before the current
+# one) and 8 predicted steps (4 s), as in the paper's Table 2. Trained on mini_train (one scene held
+# out for checkpoint selection), tested on mini_val.
+name: simmf
+model: simmf
+cliques: simmf
+data:
+  train_split: train
+  val_split: val
+  sample_stride: 1
+  batch_size: 8
+  num_workers: 0
+  max_val_samples: 64
+optim:
+  lr: 0.003
+  lr_decay_per_epoch: 0.9
+trainer:
+  max_epochs: 20
+  max_time_s: 180
+  seed: 0
+out_dir: runs/benchmark/nuscenes_mini/train

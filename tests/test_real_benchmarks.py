@@ -1,0 +1,110 @@
+"""Real-data benchmarks (simmf.evaluation.benchmarks): tables from known inputs, and one tiny end-to-end
+run per command on the real samples in ../shared/data (skipped when absent)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+from typer.testing import CliRunner
+
+from conftest import shared_data_dir
+from simmf.cli import app
+from simmf.evaluation.benchmarks import (
+    DATASET_BENCHMARKS,
+    ETH_UCY_PUBLISHED,
+    HEADLINE_K,
+    NUSCENES_MINI_BENCH_SPLITS,
+    PAPER_NUSCENES_TABLE2,
+    eth_ucy_table,
+    headline_table,
+    run_dataset_benchmark,
+    run_eth_ucy,
+)
+
+
+def _cells(md: str, first: str) -> list[str]:
+    for line in md.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if cells and cells[0] == first:
+            return cells
+    raise AssertionError(f"no row {first!r} in\n{md}")
+
+
+def test_eth_ucy_table_averages_and_published_rows() -> None:
+    per_scene = {s: {"results": {"m": {"min_ade_20": a, "min_fde_20": f}}}
+                 for s, a, f in (("eth", 0.5, 1.0), ("zara1", 0.3, 0.6))}
+    md = eth_ucy_table(per_scene, ["eth", "zara1"])
+    assert _cells(md, "**m** (this repo)") == ["**m** (this repo)", "0.50/1.00", "0.30/0.60", "0.40/0.80"]
+    fixed = "Trajectron++ after the velocity-leak fix (its issue #53)"
+    e, z = ETH_UCY_PUBLISHED[fixed]["eth"], ETH_UCY_PUBLISHED[fixed]["zara1"]
+    assert _cells(md, fixed)[-1] == f"{(e[0] + z[0]) / 2:.2f}/{(e[1] + z[1]) / 2:.2f}"
+
+
+def _fake_eval(names: list[str]) -> dict[str, Any]:
+    res = {}
+    for i, n in enumerate(names):
+        r: dict[str, Any] = {f"fde3@{h}s": 0.1 * (i + 1) * h for h in (1, 2, 3, 4)}
+        r |= {f"min_ade_{HEADLINE_K}": 0.5 + i, f"min_fde_{HEADLINE_K}": 1.0 + i, f"mac_{HEADLINE_K}": 10.0 * i,
+              "collision_rate": 0.01 * i}
+        res[n] = r
+    return {"results": res}
+
+
+def test_headline_table_known_values_and_reference() -> None:
+    md = headline_table(_fake_eval(["a", "b"]), DATASET_BENCHMARKS["nuscenes-mini"])
+    assert _cells(md, "b") == ["b", "0.20", "0.40", "0.60", "0.80", "1.50", "2.00", "10.00", "1.00"]
+    simmf_ref = "SIMMF, best of 3 (SIMMF paper)"
+    assert _cells(md, simmf_ref)[1:] == [f"{PAPER_NUSCENES_TABLE2[simmf_ref][h]:.2f}" for h in ("1s", "2s", "3s", "4s")]
+    md3 = headline_table(_fake_eval(["a"]), DATASET_BENCHMARKS["interaction"])  # 3 s horizon, no reference rows
+    assert "FDE@4s" not in md3 and "FDE@3s" in md3 and "SIMMF paper" not in md3
+
+
+def test_nuscenes_mini_splits_are_the_official_mini_scenes() -> None:
+    from simmf.sources.scenarionet import NUSCENES_MINI_SPLITS
+
+    assert set(NUSCENES_MINI_BENCH_SPLITS["test"]) == set(NUSCENES_MINI_SPLITS["mini_val"])
+    assert set(NUSCENES_MINI_BENCH_SPLITS["train"]) | set(NUSCENES_MINI_BENCH_SPLITS["val"]) == set(
+        NUSCENES_MINI_SPLITS["mini_train"])
+    assert not set(NUSCENES_MINI_BENCH_SPLITS["train"]) & set(NUSCENES_MINI_BENCH_SPLITS["val"])
+
+
+def test_unknown_benchmark_is_a_clear_error(tmp_path: Path) -> None:
+    r = CliRunner().invoke(app, ["benchmark", "waymo", "--root", str(tmp_path)])
+    assert r.exit_code == 2
+    assert "unknown benchmark 'waymo'" in r.output and "nuscenes-mini" in r.output
+
+
+def test_nuscenes_mini_benchmark_end_to_end(tmp_path: Path) -> None:
+    root = shared_data_dir("nuscenes-mini-scenarionet")
+    res = run_dataset_benchmark("nuscenes-mini", root, tmp_path, ["scept"], ["trainer.max_steps=2"], eval_stride=8,
+                                progress=False)
+    ev = res["evaluation"]
+    assert set(ev["results"]) == {"scept", "constant_velocity", "ctrv"}
+    man = json.loads((tmp_path / "cache" / "manifest.json").read_text())
+    test_ids = " ".join(man["splits"]["test"])
+    assert "scene-0103" in test_ids and "scene-0916" in test_ids and "scene-0061" not in test_ids
+    assert ev["training"]["scept"]["steps"] == 2
+    row = _cells(res["markdown"], "constant_velocity")
+    cv = ev["results"]["constant_velocity"]
+    assert row[4] == f"{cv['fde3@4s']:.2f}" and row[6] == f"{cv['min_fde_6']:.2f}"
+    assert cv["min_fde_6"] == pytest.approx(cv["min_fde_1"])  # one mode: best of 6 is the single mode
+    saved = json.loads((tmp_path / "nuscenes-mini.json").read_text())
+    assert saved["meta"]["preprocess_summary"]["scenes"] == 10
+    assert (tmp_path / "report.md").read_text().count("nuscenes-mini headline") == 1
+    assert (tmp_path / "fde_vs_horizon.png").stat().st_size > 0
+
+
+def test_eth_ucy_benchmark_end_to_end(tmp_path: Path) -> None:
+    root = shared_data_dir("eth-ucy")
+    res = run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=2"], progress=False,
+                      max_eval_samples=20)
+    r = res["per_scene"]["hotel"]["results"]
+    assert set(r) == {"scept", "constant_velocity"}
+    assert r["constant_velocity"]["min_ade_20"] == pytest.approx(r["constant_velocity"]["min_ade_1"])
+    assert r["scept"]["min_ade_20"] <= r["scept"]["min_ade_1"] + 1e-9
+    assert not math.isnan(r["scept"]["min_fde_20"])
+    assert "| **scept** (this repo) |" in res["markdown"] and (tmp_path / "eth_ucy_fde.png").stat().st_size > 0
