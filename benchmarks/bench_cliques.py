@@ -13,14 +13,18 @@ configuration (distance only = ScePT, distance + one criterion, all criteria, al
 greedy split), the per-stage breakdown (medians) of the all-criteria call, peak memory under
 ``tracemalloc`` (a separate call, since tracing slows Python code), and the per-pair reference at the sizes in
 ``--ref-sizes`` (default 50 and 200) with the speed-up ratio. Prints a markdown table, writes
-``benchmarks/results/cliques.json`` and ``benchmarks/results/cliques_time.png`` (log-log).
+``benchmarks/results/cliques.json`` and ``benchmarks/results/cliques_time.png`` (log-log, two panels:
+configurations + reference, and the stage breakdown, with linear / quadratic guide lines); ``--quick``
+writes to ``benchmarks/results/quick/`` instead, so the committed full-run results stay.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import math
+import os
 import platform
 import statistics
 import sys
@@ -160,7 +164,7 @@ def populate(vmap: VectorMap, n: int, seed: int) -> tuple[np.ndarray, np.ndarray
 def load_town(n: int, seed: int) -> tuple[VectorMap, tuple[np.ndarray, ...], float, str]:
     """The synthetic town with ``n`` agents, or the built-in grid town as a fallback."""
     try:
-        from simmf.sources.synthetic import build_map, populate_scene  # type: ignore[attr-defined]
+        from simmf.sources.synthetic import build_map, populate_scene
     except ImportError as e:  # the synthetic world is not there yet
         blocks = 6 if n <= 1000 else 8
         vmap = grid_town(blocks)
@@ -241,9 +245,11 @@ def run(sizes: list[int], ref_sizes: list[int], repeats: int, seed: int) -> dict
         print(f"[bench_cliques] {row['agents']} agents: all={row['time_s']['all'] * 1e3:.1f} ms", file=sys.stderr)
     return {
         "benchmark": "cliques",
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "map": source,
         "machine": {"python": platform.python_version(), "cpu": platform.processor() or platform.machine(),
-                    "numpy": np.__version__},
+                    "numpy": np.__version__, "platform": platform.platform(), "cpus": os.cpu_count(),
+                    "load_average_at_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None},
         "repeats": repeats,
         "seed": seed,
         "rows": rows,
@@ -274,29 +280,28 @@ def markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def plot(report: dict[str, Any], out: Path) -> None:
-    import matplotlib
+def plot(report: dict[str, Any], out: Path) -> Path:
+    """Two log-log panels of time per call against agents, with linear / quadratic guide lines through
+    the first all-criteria point: left, every configuration (distance only, distance + one criterion,
+    all, all with the greedy split) and the per-pair reference; right, the stage breakdown of the
+    all-criteria call (one line per stage: the per-criterion cost) and its total."""
+    from plots import Series, loglog_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4.5), dpi=120)
-    n = [r["agents"] for r in report["rows"]]
-    for k in CONFIGS:
-        ax.plot(n, [r["time_s"][k] for r in report["rows"]], "o-", label=k)
-    ref = [(r["agents"], r["reference_s"]) for r in report["rows"] if "reference_s" in r]
+    rows = report["rows"]
+    n = [r["agents"] for r in rows]
+    configs = [Series(k, n, [r["time_s"][k] for r in rows]) for k in CONFIGS]
+    ref = [(r["agents"], r["reference_s"]) for r in rows if "reference_s" in r]
     if ref:
-        ax.plot(*zip(*ref, strict=True), "ks--", label="per-pair reference (all)")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("agents")
-    ax.set_ylabel("time per call [s]")
-    ax.set_title("Clique formation, one snapshot")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, bbox_inches="tight")
-    plt.close(fig)
+        configs.append(Series("per-pair reference (all)", [a for a, _ in ref], [b for _, b in ref], "ks--"))
+    anchor = next(s for s in configs if s.label == "all")
+    stages = [Series(st, n, [r["stages_all_s"][st] for r in rows], ".-") for st in STAGES]
+    total = Series("all (total)", n, [r["time_s"]["all"] for r in rows], "ko-")
+    return loglog_figure(out, [
+        {"series": configs, "title": "Clique formation, one snapshot: configurations", "xlabel": "agents",
+         "ylabel": "time per call [s]", "anchor": anchor},
+        {"series": [total, *stages], "title": "All criteria: per-stage breakdown", "xlabel": "agents",
+         "ylabel": "time per call [s]", "anchor": total},
+    ])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -306,15 +311,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ref-sizes", type=int, nargs="+", default=[50, 200])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=RESULTS / "cliques.json")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="JSON path (default benchmarks/results/cliques.json, with --quick benchmarks/results/quick/)")
     a = ap.parse_args(argv)
     sizes, repeats = (([50, 200], 1) if a.quick else (a.sizes, a.repeats))
+    if a.out is None:
+        a.out = (RESULTS / "quick" if a.quick else RESULTS) / "cliques.json"
     report = run(sizes, a.ref_sizes, repeats, a.seed)
+    report["quick"] = bool(a.quick)
     md = markdown(report)
     print(md)
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(report, indent=2))
-    plot(report, a.out.with_name("cliques_time.png"))
+    png = plot(report, a.out.with_name("cliques_time.png"))
+    print(f"wrote {a.out} and {png}", file=sys.stderr)
     return 0
 
 

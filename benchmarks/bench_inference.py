@@ -19,12 +19,16 @@ Usage::
                                          [--threads 1] [--device cpu] [--out benchmarks/results/inference.json]
                                          [--quick]
 
-Prints a markdown table and writes the JSON file.
+Prints a markdown table and writes the JSON file and ``inference_time.png`` beside it (latency vs
+agents, log-log, one line per preset x N, with linear / quadratic guide lines). ``--quick`` writes to
+``benchmarks/results/quick/`` unless ``--out`` is given.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
+import functools
 import json
 import os
 import platform
@@ -213,13 +217,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             for _ in range(args.repeats):
                 for p in PRESETS:
                     b = per_preset[p]["batch"]
-                    times[p].append(timed(lambda p=p, b=b, nm=nm: models[p].predict(b, nm), device))
+                    times[p].append(timed(functools.partial(models[p].predict, b, nm), device))
             med = {p: statistics.median(times[p]) for p in PRESETS}
             for p in PRESETS:
                 pp = per_preset[p]
                 b = pp["batch"]
                 targets = int((b.agent_clique >= 0).sum())
-                mem = peak_memory(lambda p=p, b=b, nm=nm: models[p].predict(b, nm), device)
+                mem = peak_memory(functools.partial(models[p].predict, b, nm), device)
                 rows.append({
                     "agents": n,
                     "targets": targets,
@@ -237,6 +241,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                     "ratio_vs_scept": med[p] / med["scept"],
                 })
     return {
+        "benchmark": "inference",
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "rows": rows,
         "notes": sorted(notes),
         "environment": {
@@ -279,6 +285,27 @@ def markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def plot(result: dict[str, Any], out: Path) -> Path:
+    """Predict latency (median, s) against agents per scene on log-log axes, one line per preset x N
+    (solid: simmf, dashed: scept; one colour per N), with linear / quadratic guide lines through the
+    first simmf point."""
+    from plots import Series, loglog_figure
+
+    rows = result["rows"]
+    series = []
+    for p in PRESETS:
+        for k, nm in enumerate(sorted({r["modes"] for r in rows})):
+            pts = sorted((r["agents"], r["predict_ms"] / 1e3) for r in rows if r["preset"] == p and r["modes"] == nm)
+            if pts:
+                series.append(Series(f"{p}, N={nm}", [a for a, _ in pts], [b for _, b in pts],
+                                     "o-" if p == "simmf" else "s--", f"C{k}"))
+    if not series:
+        raise ValueError("bench_inference.plot: the result has no rows to plot")
+    return loglog_figure(out, [{"series": series, "title": f"Inference latency ({result['environment']['device']}, "
+                                f"{result['environment']['threads']} thread(s))", "xlabel": "agents per scene",
+                                "ylabel": "predict time per scene [s]", "anchor": series[0]}])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None)
     ap.add_argument("--agents", type=int, nargs="+", default=[16, 64, 256])
@@ -287,19 +314,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "inference.json")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="JSON path (default benchmarks/results/inference.json; --quick: benchmarks/results/quick/)")
     ap.add_argument("--quick", action="store_true", help="16 and 64 agents, N = 1 and 10, 5 repetitions")
     args = ap.parse_args(argv)
     if args.quick:
         args.agents, args.modes, args.repeats = [16, 64], [1, 10], 5
+    if args.out is None:
+        results = Path(__file__).resolve().parent / "results"
+        args.out = (results / "quick" if args.quick else results) / "inference.json"
     result = run(args)
+    result["quick"] = bool(args.quick)
     text = markdown(result)
     print(text)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(result, indent=2))
     tmp.replace(args.out)
-    print(f"\nwrote {args.out}", file=sys.stderr)
+    png = plot(result, args.out.with_name("inference_time.png"))
+    print(f"\nwrote {args.out} and {png}", file=sys.stderr)
     return 0
 
 

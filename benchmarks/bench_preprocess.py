@@ -12,7 +12,8 @@ overrides the data folder) it measures, median over ``--repeats`` runs:
   workers (process start-up included), and the cache size on disk;
 * ``resume``: the same call again on the finished cache (every scene skipped).
 
-Prints a markdown table and writes ``benchmarks/results/preprocess.json``. The shared data are small
+Prints a markdown table and writes ``benchmarks/results/preprocess.json`` (``--quick``:
+``benchmarks/results/quick/preprocess.json``). The shared data are small
 samples (4 AV2 scenarios, 134 INTERACTION windows, 15 ETH/UCY scenes), so per-scene times include
 fixed costs (map building, process start-up) that a full dataset amortises.
 """
@@ -20,6 +21,7 @@ fixed costs (map building, process start-up) that a full dataset amortises.
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import os
 import platform
@@ -103,8 +105,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="1 repeat, 1 worker")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--out", type=Path, default=RESULTS / "preprocess.json")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="JSON path (default benchmarks/results/preprocess.json; --quick: benchmarks/results/quick/)")
     a = ap.parse_args(argv)
+    if a.out is None:
+        a.out = (RESULTS / "quick" if a.quick else RESULTS) / "preprocess.json"
     repeats, workers = (1, [1]) if a.quick else (a.repeats, a.workers)
     rows, skipped = [], []
     for name, (folder, opts) in DATASETS.items():
@@ -120,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"skipped {s}")
     report = {
         "benchmark": "preprocess",
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "quick": bool(a.quick),
         "repeats": repeats,
         "workers": workers,
         "machine": {"python": platform.python_version(), "platform": platform.platform(),

@@ -6,6 +6,10 @@ model_overrides:
   time: {dt: 0.4, history_frames: 8, horizon_steps: 12}
   map: {enabled: false, types: []}
   latent: {step_s: 1.6}
+  # Against the collapse of the latents onto one mode (KL -> ~0.003 nats with the default schedule):
+  # mostly winner-takes-all matching and a KL weight capped at 0.05. On zara1 with 4 min of training
+  # this moved simmf from 0.33/0.67 to 0.30/0.55 (README, "Results on real data").
+  loss: {wta_weight: 0.8, kl: {kind: sigmoid, start: 0.005, end: 0.05, center: 500.0, width: 150.0}}
 cliques: scept
 clique_overrides: {}
 data:

@@ -4,6 +4,8 @@
 name: simmf
 model: simmf
 model_overrides:
+  # The real-data loss settings of the eth_ucy preset (against latent mode collapse), for every variant.
+  loss: {wta_weight: 0.8, kl: {kind: sigmoid, start: 0.005, end: 0.05, center: 500.0, width: 150.0}}
   time: {dt: 0.5, history_frames: 3, horizon_steps: 6}
 cliques: simmf
 data:

@@ -3,6 +3,9 @@
 # out for checkpoint selection), tested on mini_val.
 name: simmf
 model: simmf
+model_overrides:
+  # The real-data loss settings of the eth_ucy preset (against latent mode collapse), for every variant.
+  loss: {wta_weight: 0.8, kl: {kind: sigmoid, start: 0.005, end: 0.05, center: 500.0, width: 150.0}}
 cliques: simmf
 data:
   train_split: train
