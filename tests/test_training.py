@@ -218,3 +218,18 @@ def test_bundled_pretrained_model_predicts() -> None:
     err = np.linalg.norm(out.most_likely()[ok] - fut[ok], axis=-1).mean()
     still = np.linalg.norm(sc.positions[out.agent_index, 10][ok, None] - fut[ok], axis=-1).mean()
     assert err < 0.5 * still
+
+
+def test_presets_ship_inside_the_package() -> None:
+    """Train and model presets live under simmf/ (package data), so a non-editable install has them."""
+    import simmf
+    from simmf.model.config import preset_dir
+    from simmf.training.config import train_preset_dir
+
+    pkg = Path(simmf.__file__).resolve().parent
+    for d, names in ((train_preset_dir(), {"synthetic", "demo", "eth_ucy", "interaction", "nuscenes_mini"}),
+                     (preset_dir(), {"simmf", "scept", "wo_T", "wo_A"})):
+        assert d.resolve().is_relative_to(pkg)
+        assert names <= {p.stem for p in d.glob("*.yaml")}
+    text = (pkg.parents[1] / "pyproject.toml").read_text()
+    assert '"configs/*/*.yaml"' in text

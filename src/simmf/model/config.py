@@ -3,10 +3,10 @@
 A configuration is data: YAML -> :func:`load_model_config` -> a frozen, validated
 :class:`ModelConfig`. Modules receive plain arguments taken from it.
 
-Presets live in ``configs/model/<name>.yaml`` at the repository root (``simmf``, ``wo_T``, ``wo_A``,
-``scept``). A preset may name a ``base:`` preset whose values it overrides. The same presets are
-also built into this module (:data:`BUILTIN_PRESETS`) so that an installed package without the
-repository's ``configs/`` folder still loads them; a test holds the two equal.
+Presets live in ``simmf/configs/model/<name>.yaml``, shipped inside the package (``configs/`` at the
+repository root links there): ``simmf``, ``wo_T``, ``wo_A``, ``scept``. A preset may name a ``base:``
+preset whose values it overrides. The same presets are also built into this module
+(:data:`BUILTIN_PRESETS`) as a fallback; a test holds the two equal.
 
 Switches (one model class, four configurations):
 
@@ -408,8 +408,8 @@ DATASET_OVERRIDES: dict[str, dict[str, Any]] = {
 
 
 def preset_dir() -> Path:
-    """``configs/model`` at the repository root (may not exist for an installed package)."""
-    return Path(__file__).resolve().parents[3] / "configs" / "model"
+    """``simmf/configs/model`` inside the package (``configs/`` at the repository root links to it)."""
+    return Path(__file__).resolve().parents[1] / "configs" / "model"
 
 
 def _load_yaml_chain(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:

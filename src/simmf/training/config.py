@@ -101,8 +101,8 @@ class TrainConfig:
 
 
 def train_preset_dir() -> Path:
-    """``configs/train`` at the repository root."""
-    return Path(__file__).resolve().parents[3] / "configs" / "train"
+    """``simmf/configs/train`` inside the package (``configs/`` at the repository root links to it)."""
+    return Path(__file__).resolve().parents[1] / "configs" / "train"
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
