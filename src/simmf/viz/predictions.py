@@ -63,7 +63,8 @@ def plot_predictions(scene: Scene, t: int, predictions: Mapping[str, tuple[NDArr
     names = list(predictions)
     cols = min(len(names), 2)
     rows = -(-len(names) // cols) if names else 1
-    fig, axes_grid = plt.subplots(rows, cols, figsize=(6.5 * cols, 6.5 * rows), dpi=110, squeeze=False)
+    fig, axes_grid = plt.subplots(rows, cols, figsize=(6.5 * cols, 6.5 * rows), dpi=110, squeeze=False,
+                                 layout="compressed")
     axes = axes_grid.reshape(1, -1)
     for extra in axes[0][len(names):]:
         extra.set_visible(False)
