@@ -98,13 +98,21 @@ def test_nuscenes_mini_benchmark_end_to_end(tmp_path: Path) -> None:
     assert (tmp_path / "fde_vs_horizon.png").stat().st_size > 0
 
 
-def test_eth_ucy_benchmark_end_to_end(tmp_path: Path) -> None:
+def test_eth_ucy_benchmark_end_to_end_and_reuse(tmp_path: Path) -> None:
     root = shared_data_dir("eth-ucy")
     res = run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=2"], progress=False,
                       max_eval_samples=20)
     r = res["per_scene"]["hotel"]["results"]
-    assert set(r) == {"scept", "constant_velocity"}
+    assert set(r) == {"scept", "scept_per_agent", "constant_velocity"}
     assert r["constant_velocity"]["min_ade_20"] == pytest.approx(r["constant_velocity"]["min_ade_1"])
     assert r["scept"]["min_ade_20"] <= r["scept"]["min_ade_1"] + 1e-9
     assert not math.isnan(r["scept"]["min_fde_20"])
     assert "| **scept** (this repo) |" in res["markdown"] and (tmp_path / "eth_ucy_fde.png").stat().st_size > 0
+    rec = json.loads((tmp_path / "train" / "hotel" / "scept" / "train_result.json").read_text())
+    assert rec["steps"] == 2
+    again = run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=50"], progress=False,
+                        max_eval_samples=20, per_agent_modes=False, reuse_checkpoints=True)
+    r2 = again["per_scene"]["hotel"]
+    assert r2["training"]["scept"]["reused"] and r2["training"]["scept"]["steps"] == 2  # not retrained
+    assert set(r2["results"]) == {"scept", "constant_velocity"}
+    assert r2["results"]["scept"]["min_ade_20"] == pytest.approx(r["scept"]["min_ade_20"])

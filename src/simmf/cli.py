@@ -284,6 +284,9 @@ def benchmark(
     variants: Annotated[str | None, typer.Option(
         help="comma list of model variants (default: simmf,scept for eth-ucy; all ablation variants else)")] = None,
     eval_stride: Annotated[int, typer.Option(help="interaction / nuscenes-mini: evaluate every k-th timestep")] = 1,
+    per_agent: Annotated[bool, typer.Option(help="eth-ucy: also score each model with one-agent cliques")] = True,
+    reuse_checkpoints: Annotated[bool, typer.Option(help="eth-ucy: evaluate finished runs in OUT instead of "
+                                                         "training again")] = False,
     overrides: Annotated[list[str] | None, typer.Argument(help="train config overrides key=value")] = None,
 ) -> None:
     """Results on real data next to published numbers (trains, evaluates, writes markdown + JSON + plots)."""
@@ -294,7 +297,8 @@ def benchmark(
     var = [v.strip() for v in variants.split(",") if v.strip()] if variants else None
     if key == "eth-ucy":
         res = run_eth_ucy(root, out / "eth_ucy", [s.strip() for s in scenes.split(",") if s.strip()],
-                          var or ["simmf", "scept"], list(overrides or []))
+                          var or ["simmf", "scept"], list(overrides or []), per_agent_modes=per_agent,
+                          reuse_checkpoints=reuse_checkpoints)
     elif key in DATASET_BENCHMARKS:
         res = run_dataset_benchmark(key, root, out / key.replace("-", "_"), var or list(VARIANTS),
                                     list(overrides or []), eval_stride=eval_stride)

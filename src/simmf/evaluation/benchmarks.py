@@ -74,13 +74,44 @@ def eth_ucy_table(per_scene: dict[str, dict[str, Any]], scenes: Sequence[str]) -
     return markdown_table(rows, header)
 
 
+def _train_or_reuse(cfg: Any, reuse: bool) -> tuple[Path, dict[str, Any]]:
+    """Train ``cfg`` (recording steps / epochs / wall time in ``<out_dir>/train_result.json``), or with
+    ``reuse`` take the finished run already in ``cfg.out_dir``. Returns (checkpoint, training record)."""
+    import json
+
+    out_dir = Path(cfg.out_dir)
+    record_path = out_dir / "train_result.json"
+    ckpts = [out_dir / "checkpoints" / n for n in ("best.ckpt", "last.ckpt")]
+    if reuse and any(c.is_file() for c in ckpts):
+        ckpt = next(c for c in ckpts if c.is_file())
+        if record_path.is_file():
+            record = json.loads(record_path.read_text())
+        else:  # a run from before train_result.json existed: steps / epochs from its last checkpoint
+            from simmf.training.checkpoint import read_checkpoint
+
+            last = read_checkpoint(ckpts[1] if ckpts[1].is_file() else ckpt)
+            record = {"steps": int(last.get("global_step", -1)), "epochs": int(last.get("epoch", -1)) + 1,
+                      "wall_time_s": float("nan")}
+        return ckpt, record | {"reused": True}
+    res = train(cfg)
+    record = {"steps": res.steps, "epochs": res.epochs, "wall_time_s": res.wall_time_s}
+    write_json(record_path, record)
+    return res.best_checkpoint or res.last_checkpoint, record
+
+
 def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_UCY_SCENES,
                 variants: Sequence[str] = ("simmf", "scept"), overrides: Sequence[str] = (),
                 train_preset: str = "eth_ucy", progress: bool = True,
-                max_eval_samples: int | None = None) -> dict[str, Any]:
+                max_eval_samples: int | None = None, per_agent_modes: bool = True,
+                reuse_checkpoints: bool = False) -> dict[str, Any]:
     """Preprocess, train every variant, evaluate (best of 20) for each leave-one-out scene; write
-    ``out/eth_ucy.md`` / ``eth_ucy.json`` and a full report per scene. ``max_eval_samples`` (a random
-    subset of test timesteps) is for smoke tests only: the protocol scores every window."""
+    ``out/eth_ucy.md`` / ``eth_ucy.json`` and a full report per scene.
+
+    ``per_agent_modes`` also scores each trained model with cliques of one agent at inference
+    (``<variant>_per_agent``: 20 modes per agent, still with scene-wide attention) next to the joint
+    clique modes; the protocol's per-agent best-of-20 favours such marginal samples. ``reuse_checkpoints``
+    evaluates finished runs found under ``out/train`` instead of training again. ``max_eval_samples``
+    (a random subset of test timesteps) is for smoke tests only: the protocol scores every window."""
     from simmf.sources.preprocess import preprocess
 
     out = Path(out)
@@ -94,22 +125,26 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
         ds = DatasetDir(cache)
         fcs: list[Forecaster] = []
         timing[scene] = {}
+        training: dict[str, dict[str, Any]] = {}
         hist = horizon = 0
         for v in variants:
             model_preset, clique_preset = VARIANTS[v]
             cfg = load_train_config(train_preset, [*overrides, f"model={model_preset}", f"cliques={clique_preset}",
                                                    f"name={v}", f"data.root={cache}",
                                                    f"out_dir={out / 'train' / scene / v}"])
-            t0 = time.perf_counter()
-            res = train(cfg)
-            timing[scene][v] = time.perf_counter() - t0
-            model, _ = load_checkpoint(res.best_checkpoint or res.last_checkpoint)
+            ckpt, training[v] = _train_or_reuse(cfg, reuse_checkpoints)
+            timing[scene][v] = training[v]["wall_time_s"]
+            model, _ = load_checkpoint(ckpt)
             hist, horizon = model.config.time.history_frames, model.config.time.horizon_steps
             fcs.append(ModelForecaster(model, CliqueConfig.preset(clique_preset, **cfg.clique_overrides), 20, v))
+            if per_agent_modes:
+                solo = CliqueConfig.preset(clique_preset, **(cfg.clique_overrides | {"max_clique_size": 1}))
+                fcs.append(ModelForecaster(model, solo, 20, f"{v}_per_agent"))
         fcs.append(KinematicForecaster("cv", horizon or 12, hist or 8))
         ev = evaluate(fcs, ds, "test", hist or 8, horizon or 12, stride=1, max_samples=max_eval_samples,
                       full_history=True, num_samples=(20,), progress=progress, keep_samples=2)
         ev["training_seconds"] = timing[scene]
+        ev["training"] = training
         write_report(ev, out / scene, ds, title=f"ETH/UCY {scene} (leave-one-out)")
         per_scene[scene] = {k: v for k, v in ev.items() if k != "examples"}
     table = eth_ucy_table(per_scene, [s for s in scenes])
