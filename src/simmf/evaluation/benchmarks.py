@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import os
 import platform
 import time
 from collections.abc import Sequence
@@ -27,6 +28,7 @@ from simmf.evaluation.ablation import VARIANTS, ablation_tables, run_ablation
 from simmf.evaluation.evaluator import evaluate
 from simmf.evaluation.forecasters import Forecaster, KinematicForecaster, ModelForecaster
 from simmf.evaluation.report import fmt, markdown_table, plot_grouped_bars, write_json, write_report
+from simmf.scene.cache import atomic_write_bytes
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.training.checkpoint import load_checkpoint
 from simmf.training.config import load_train_config
@@ -161,7 +163,7 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
     bars |= {name.split(",")[0]: {s: vals[s][1] for s in per_scene} for name, vals in ETH_UCY_PUBLISHED.items()}
     plot_grouped_bars(bars, out / "eth_ucy_fde.png", "minFDE_20 [m]", "ETH/UCY leave-one-out, best of 20")
     md += "\n![eth_ucy_fde](eth_ucy_fde.png)\n"
-    (out / "eth_ucy.md").write_text(md)
+    atomic_write_bytes(out / "eth_ucy.md", lambda f: f.write(md.encode()))
     write_json(out / "eth_ucy.json", {"per_scene": per_scene, "meta": meta})
     return {"per_scene": per_scene, "markdown": md}
 
@@ -238,8 +240,6 @@ def headline_table(evaluation: dict[str, Any], bench: DatasetBenchmark) -> str:
 
 
 def _machine() -> str:
-    import os
-
     return f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()}"
 
 
@@ -277,6 +277,6 @@ def run_dataset_benchmark(name: str, root: str | Path, out: str | Path, variants
         ablation_tables(ev), "",
         "**Training** (same preset, data, seed and wall-clock budget for every variant)", "",
         markdown_table(trows, ["variant", "epochs", "steps", "wall time (s)"]), ""])
-    (out / f"{name}.md").write_text(md)
+    atomic_write_bytes(out / f"{name}.md", lambda f: f.write(md.encode()))
     write_json(out / f"{name}.json", {"evaluation": {k: v for k, v in ev.items() if k != "examples"}, "meta": meta})
     return {"evaluation": ev, "markdown": md}
