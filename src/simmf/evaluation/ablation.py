@@ -30,7 +30,7 @@ from simmf.evaluation.forecasters import Forecaster, KinematicForecaster, ModelF
 from simmf.evaluation.report import fmt, markdown_table, write_json, write_report
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.training.checkpoint import load_checkpoint
-from simmf.training.config import load_train_config
+from simmf.training.config import TrainConfig, load_train_config
 from simmf.training.train import train
 
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -43,6 +43,15 @@ VARIANTS: dict[str, tuple[str, str]] = {
     "wo_D": ("simmf", "wo_D"),
     "scept": ("scept", "scept"),
 }
+
+
+def variant_config(variant: str, train_preset: str, overrides: Sequence[str], data_root: str | Path,
+                   out_dir: str | Path) -> TrainConfig:
+    """The train config of one ablation ``variant``: ``train_preset`` + ``overrides``, then the variant's
+    model and clique presets, its name, the data and the output directory."""
+    model_preset, clique_preset = VARIANTS[variant]
+    return load_train_config(train_preset, [*overrides, f"model={model_preset}", f"cliques={clique_preset}",
+                                            f"name={variant}", f"data.root={data_root}", f"out_dir={out_dir}"])
 
 
 def ablation_tables(evaluation: dict[str, Any]) -> str:
@@ -84,10 +93,8 @@ def run_ablation(data_root: str | Path, out_dir: str | Path, variants: Sequence[
     training: dict[str, Any] = {}
     hist = horizon = None
     for v in variants:
-        model_preset, clique_preset = VARIANTS[v]
-        cfg = load_train_config(train_preset, [*overrides, f"model={model_preset}", f"cliques={clique_preset}",
-                                               f"name={v}", f"out_dir={out / 'train' / v}",
-                                               f"data.root={data_root}"])
+        clique_preset = VARIANTS[v][1]
+        cfg = variant_config(v, train_preset, overrides, data_root, out / "train" / v)
         t0 = time.perf_counter()
         res = train(cfg)
         ckpt = res.best_checkpoint or res.last_checkpoint

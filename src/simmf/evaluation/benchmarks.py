@@ -24,14 +24,13 @@ from pathlib import Path
 from typing import Any
 
 from simmf.cliques.config import CliqueConfig
-from simmf.evaluation.ablation import VARIANTS, ablation_tables, run_ablation
+from simmf.evaluation.ablation import VARIANTS, ablation_tables, run_ablation, variant_config
 from simmf.evaluation.evaluator import evaluate
 from simmf.evaluation.forecasters import Forecaster, KinematicForecaster, ModelForecaster
 from simmf.evaluation.report import fmt, markdown_table, plot_grouped_bars, write_json, write_report
 from simmf.scene.cache import atomic_write_bytes
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.training.checkpoint import load_checkpoint
-from simmf.training.config import load_train_config
 from simmf.training.train import train
 
 #: The N of the best-of-N metrics in the INTERACTION / nuScenes-mini benchmarks (6: the AV2 / INTERACTION K).
@@ -130,10 +129,8 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
         training: dict[str, dict[str, Any]] = {}
         hist = horizon = 0
         for v in variants:
-            model_preset, clique_preset = VARIANTS[v]
-            cfg = load_train_config(train_preset, [*overrides, f"model={model_preset}", f"cliques={clique_preset}",
-                                                   f"name={v}", f"data.root={cache}",
-                                                   f"out_dir={out / 'train' / scene / v}"])
+            clique_preset = VARIANTS[v][1]
+            cfg = variant_config(v, train_preset, overrides, cache, out / "train" / scene / v)
             ckpt, training[v] = _train_or_reuse(cfg, reuse_checkpoints)
             timing[scene][v] = training[v]["wall_time_s"]
             model, _ = load_checkpoint(ckpt)
