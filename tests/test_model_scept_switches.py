@@ -46,6 +46,40 @@ def test_cvar_small_gamma_is_winner_takes_all_and_invalid_modes_get_nothing() ->
         L.cvar_weights(prob, loss, 0.0)
 
 
+@pytest.mark.parametrize("gamma", [0.05, 0.3, 0.8])
+def test_agent_scope_cvar_is_each_agents_own_reweighting_of_its_clique_modes(gamma: float) -> None:
+    """ScePT's calc_traj_matching: every agent re-weights its clique's joint-mode posterior by its own
+    loss; from gamma >= cvar_argmax_from only the most probable mode keeps the gradient."""
+    rng = np.random.default_rng(5)
+    c, b = 3, 5
+    clique_of = torch.tensor([0, 0, 1, 2, 2, 2])
+    score = torch.tensor(rng.normal(size=(c, b)), requires_grad=True)
+    valid = torch.ones(c, b, dtype=torch.bool)
+    valid[1, 3:] = False
+    w = torch.where(valid, torch.softmax(score.masked_fill(~valid, -1e9), -1), torch.zeros(c, b))
+    per_mode = torch.tensor(rng.uniform(0, 3, size=(6, b)), requires_grad=True)
+    has_fut = torch.tensor([True, True, True, True, False, True])
+    m = SIMMF(tiny_config("scept"))
+    got = m._agent_cvar_matching(w, per_mode, valid, score, clique_of, has_fut, gamma)
+    want = 0.0
+    for a in range(6):
+        if not has_fut[a]:
+            continue
+        k = int(clique_of[a])
+        ok = [j for j in range(b) if valid[k, j]]
+        wd, ld = w.detach(), per_mode.detach()
+        wr = _cvar_reference([float(wd[k, j]) for j in ok], [float(ld[a, j]) for j in ok], gamma)
+        want += sum(wi * float(ld[a, j]) for wi, j in zip(wr, ok, strict=True))
+    assert float(got.detach()) == pytest.approx(want, rel=1e-9)
+    got.backward()
+    assert per_mode.grad is not None
+    if gamma >= m.config.loss.cvar_argmax_from:  # only each clique's argmax-posterior mode is fitted
+        top = score.detach().argmax(-1)[clique_of]
+        off = torch.ones_like(per_mode, dtype=torch.bool).scatter(1, top[:, None], False)
+        assert float(per_mode.grad[off].abs().max()) == 0.0
+    assert float(per_mode.grad[4].abs().max()) == 0.0  # no future, no gradient
+
+
 def test_tracking_loss_is_zero_exactly_when_the_rollout_follows_the_guide() -> None:
     ref = torch.randn(3, 4, 5, 2, dtype=torch.float64)
     valid = torch.ones(3, 4, dtype=torch.bool)

@@ -218,7 +218,10 @@ class LossConfig:
     ``matching``: ``"weighted"`` (posterior weights over the decoded modes) or ScePT's ``"cvar"``: the
     posterior weights re-weighted towards the lowest-loss modes at level ``cvar_gamma(step)`` (see
     :func:`simmf.model.losses.cvar_weights`); from ``gamma >= cvar_argmax_from`` only the most probable
-    mode keeps the gradient of its loss. ``matching_norm``: ``"ade"`` (mean L2 over valid steps, m) or
+    mode keeps the gradient of its loss. ``cvar_scope``: ``"clique"`` re-weights the joint modes once per
+    clique by the clique's summed loss; ScePT's ``"agent"`` does it for every agent by its own loss, so each
+    agent's best joint mode takes the weight (a per-agent winner-takes-all while ``gamma`` is small, which is
+    what makes each agent's latent categories specialise). ``matching_norm``: ``"ade"`` (mean L2 over valid steps, m) or
     ScePT's ``"frobenius"`` (``||error||_F`` over steps and x/y). With the policy's guide on, each mode's
     loss adds ``reference(step) * ||guide - future||`` and the total adds ``tracking_weight`` times the mean
     distance between the rollout and its guide (m)."""
@@ -240,6 +243,7 @@ class LossConfig:
         default_factory=lambda: ScheduleConfig("sigmoid", start=0.2, end=0.9, center=3000.0, width=1000.0)
     )
     cvar_argmax_from: float = 0.7
+    cvar_scope: str = "clique"
     reference: ScheduleConfig = dataclasses.field(
         default_factory=lambda: ScheduleConfig("exponential", start=0.3, end=0.2, rate=0.997)
     )
@@ -384,6 +388,8 @@ def validate(cfg: ModelConfig) -> None:
     _require(lo.collision_alpha > 0, "loss.collision_alpha", "must be > 0")
     _require(0.0 <= lo.wta_weight <= 1.0, "loss.wta_weight", f"must be in [0, 1], got {lo.wta_weight}")
     _require(lo.matching in ("weighted", "cvar"), "loss.matching", f"must be 'weighted' or 'cvar', got {lo.matching!r}")
+    _require(lo.cvar_scope in ("clique", "agent"), "loss.cvar_scope",
+             f"must be 'clique' or 'agent', got {lo.cvar_scope!r}")
     _require(lo.matching_norm in ("ade", "frobenius"), "loss.matching_norm",
              f"must be 'ade' or 'frobenius', got {lo.matching_norm!r}")
     _require(lo.tracking_weight >= 0, "loss.tracking_weight", "must be >= 0")

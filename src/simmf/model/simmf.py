@@ -690,13 +690,17 @@ class SIMMF(nn.Module):
         clique_loss = ade.new_zeros((c, b)).index_add(0, dec.clique_of, per_mode)  # [C, B]
         n_fut = has_fut.sum().clamp(min=1).to(ade.dtype)
         gamma = lc.cvar_gamma.value(step) if lc.matching == "cvar" else 1.0
-        if lc.matching == "cvar":
-            w = L.cvar_weights(w, torch.where(dec.valid, clique_loss, torch.full_like(clique_loss, float("inf"))),
-                               min(max(gamma, 1e-6), 1.0))
-            if gamma >= lc.cvar_argmax_from:  # ScePT: late in training only the most probable mode is fitted
-                top = F.one_hot(dec.score_q.argmax(-1), b).to(torch.bool)
-                clique_loss = torch.where(top, clique_loss, clique_loss.detach())
-        matching = (w * clique_loss).sum() / n_fut
+        if lc.matching == "cvar" and lc.cvar_scope == "agent":  # ScePT: every agent ranks the joint modes itself
+            matching = self._agent_cvar_matching(w, per_mode, dec.valid, dec.score_q, dec.clique_of, has_fut,
+                                                 gamma) / n_fut
+        else:
+            if lc.matching == "cvar":
+                w = L.cvar_weights(w, torch.where(dec.valid, clique_loss, torch.full_like(clique_loss, float("inf"))),
+                                   min(max(gamma, 1e-6), 1.0))
+                if gamma >= lc.cvar_argmax_from:  # ScePT: late in training only the most probable mode is fitted
+                    top = F.one_hot(dec.score_q.argmax(-1), b).to(torch.bool)
+                    clique_loss = torch.where(top, clique_loss, clique_loss.detach())
+            matching = (w * clique_loss).sum() / n_fut
         if lc.wta_weight > 0:  # winner-takes-all over the decoded joint hypotheses of each clique
             best_c = torch.where(dec.valid, clique_loss, torch.full_like(clique_loss, float("inf"))).min(-1).values
             wta = torch.where(torch.isfinite(best_c), best_c, torch.zeros_like(best_c)).sum() / n_fut
@@ -744,6 +748,21 @@ class SIMMF(nn.Module):
             "collision_weight": ade.new_tensor(col_w),
             "min_ade": min_ade,
         }
+
+    def _agent_cvar_matching(self, w: Tensor, per_mode: Tensor, valid: Tensor, score_q: Tensor, clique_of: Tensor,
+                             has_fut: Tensor, gamma: float) -> Tensor:
+        """Sum over agents of the CVaR-weighted per-mode loss, each agent re-weighting its clique's joint-mode
+        posterior ``w [C, B]`` by its own ``per_mode [A_t, B]`` loss (m); from ``gamma >= cvar_argmax_from``
+        only the clique's most probable mode keeps the gradient of its loss."""
+        lc = self.config.loss
+        valid_a = valid[clique_of]  # [A_t, B]
+        inf = torch.full_like(per_mode, float("inf"))
+        wa = L.cvar_weights(w[clique_of], torch.where(valid_a, per_mode, inf), min(max(gamma, 1e-6), 1.0))
+        if gamma >= lc.cvar_argmax_from:
+            top = F.one_hot(score_q.argmax(-1), per_mode.shape[1]).to(torch.bool)[clique_of]
+            per_mode = torch.where(top, per_mode, per_mode.detach())
+        per_mode = torch.where(valid_a, per_mode, torch.zeros_like(per_mode))
+        return (wa * per_mode * has_fut[:, None].to(per_mode.dtype)).sum()
 
     def _empty_prediction(self, batch: CliqueBatch, num_modes: int) -> Prediction:
         dev = batch.device

@@ -32,6 +32,7 @@ loss:
   matching_norm: frobenius
   cvar_gamma: {kind: sigmoid, start: 0.2, end: 0.9, center: 3000.0, width: 1000.0}
   cvar_argmax_from: 0.7
+  cvar_scope: agent       # each agent re-weights the joint modes by its own loss (calc_traj_matching)
   reference: {kind: exponential, start: 0.3, end: 0.2, rate: 0.997}
   tracking_weight: 1.0
   wta_weight: 0.0
