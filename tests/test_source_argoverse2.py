@@ -114,6 +114,23 @@ def test_ego_and_focal(native: Argoverse2Source) -> None:
         assert s.types[s.ego_index] == AgentType.VEHICLE
 
 
+def test_track_categories_kept(root: Path) -> None:
+    """Each kept agent's AV2 ``object_category`` and the ids of every SCORED/FOCAL track equal the raw parquet's,
+    also through the 0.5 s grid and the Scene.resample path (0.25 s)."""
+    raw_cat = {}
+    for key in (TRAIN, VAL, TEST, API):
+        df = pd.read_parquet(next((root / key).glob("scenario_*.parquet")))
+        raw_cat[key] = df.groupby("track_id")["object_category"].first().to_dict()
+    want_scored = {TRAIN: ["89205", "89247", "89320"], VAL: ["72146"], TEST: ["9024"], API: ["138951", "139344"]}
+    for dt in (0.1, 0.5, 0.25):
+        src = Argoverse2Source(root, dt=dt)
+        for key, cats in raw_cat.items():
+            s = src.load_scene(key)
+            assert s.metadata["object_category"] == [cats[str(a)] for a in s.agent_ids], (key, dt)
+            assert s.metadata["scored_track_ids"] == sorted(a for a, c in cats.items() if c >= 2)
+            assert s.metadata["scored_track_ids"] == want_scored[key]  # SOURCE.md scenarios, by hand
+
+
 def test_lanes_and_graph(root: Path, native: Argoverse2Source) -> None:
     lanes_all = {TRAIN: 53, VAL: 63, TEST: 134, API: 71}  # SOURCE.md lane counts (every lane type)
     for key, n in lanes_all.items():

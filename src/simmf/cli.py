@@ -463,20 +463,25 @@ def submit(
     out: Annotated[Path, typer.Option(help="file to write (.parquet for av2, .json for nuscenes)")],
     modes: Annotated[int, typer.Option(help="joint modes per clique (av2 scores 6)")] = 6,
     max_scenes: Annotated[int | None, typer.Option(help="only the first N scenes")] = None,
+    av2_tracks: Annotated[str, typer.Option(help="av2 only: focal (single-agent challenge: the focal track) | "
+                                            "scored (multi-agent challenge: every SCORED_TRACK and FOCAL_TRACK, "
+                                            "joint worlds)")] = "focal",
 ) -> None:
-    """Write a leaderboard file: the AV2 motion-forecasting challenge parquet or the nuScenes
-    prediction-challenge JSON, predicted with the checkpoint."""
+    """Write a leaderboard file: the AV2 motion-forecasting challenge parquet (single- or multi-agent) or the
+    nuScenes prediction-challenge JSON, predicted with the checkpoint."""
     import json
 
     from simmf.submission import write_submission
 
-    rep = write_submission(format, checkpoint, data, split, out, modes=modes, max_scenes=max_scenes)
+    rep = write_submission(format, checkpoint, data, split, out, modes=modes, max_scenes=max_scenes,
+                           av2_tracks=av2_tracks)
     if rep["extrapolated_s"] > 0:
         typer.echo(f"simmf: warning: the model predicts {rep['model_horizon_s']:g} s; the last "
                    f"{rep['extrapolated_s']:g} s of each {format} trajectory continue at constant velocity", err=True)
     if rep.get("missing"):
         typer.echo(f"simmf: warning: {rep['missing']} required agents are not in the dataset directory (dropped by "
-                   f"the adapter, e.g. too few annotations) and have no prediction", err=True)
+                   f"the adapter, e.g. too few annotations) or not observed at the current step, and have no "
+                   f"prediction", err=True)
     typer.echo(json.dumps(rep))
 
 

@@ -19,8 +19,11 @@ sampled steps, not averaged. Any other ``dt`` (e.g. 0.25 s) reads the 10 Hz scen
 
 Object types are mapped explicitly (:data:`AV2_TYPE_MAP`); dropped types are counted in
 :meth:`Argoverse2Source.drop_report`. The ego (track ``"AV"``) has ``is_ego``; the focal track id,
-the city, each agent's raw type and track category are kept in ``metadata``. AV2 gives no object
-sizes: sizes are per-type defaults (:data:`AV2_DEFAULT_SIZES`, m).
+the city, each agent's raw type and track category (``object_category``, one per agent; AV2's
+``TrackCategory`` numbers) and the ids of all tracks the multi-agent challenge scores
+(``scored_track_ids``: category SCORED_TRACK or FOCAL_TRACK, also when the adapter dropped the track)
+are kept in ``metadata``. AV2 gives no object sizes: sizes are per-type defaults
+(:data:`AV2_DEFAULT_SIZES`, m).
 
 The map is read with ``av2.map.map_api.ArgoverseStaticMap``: lane segments (centerlines from
 ``get_lane_segment_centerline``), successors / predecessors (dangling ids removed and counted),
@@ -68,6 +71,10 @@ AV2_TYPE_MAP: dict[str, AgentType | None] = {
     "riderless_bicycle": None,
     "unknown": None,
 }
+
+#: AV2's ``TrackCategory`` values (``object_category``): 0 TRACK_FRAGMENT, 1 UNSCORED_TRACK, 2 SCORED_TRACK,
+#: 3 FOCAL_TRACK. The multi-agent challenge scores every track of category >= 2.
+AV2_SCORED_CATEGORY, AV2_FOCAL_CATEGORY = 2, 3
 
 #: Default ``(length, width)`` (m) per AV2 object type (the dataset has no sizes).
 AV2_DEFAULT_SIZES: dict[str, tuple[float, float]] = {
@@ -312,6 +319,8 @@ def read_scenario(
         "start_timestamp_ns": float(df["start_timestamp"].iloc[0]),
         "object_type": [str(x) for x in ttype[keep]],
         "object_category": [int(x) for x in cats[keep]],
+        # every track the multi-agent challenge scores (SCORED_TRACK / FOCAL_TRACK), dropped ones included
+        "scored_track_ids": sorted(str(a) for a in track_ids[cats >= AV2_SCORED_CATEGORY]),
         "sizes_from": "per-type defaults (AV2 has no object sizes)",
         "velocity_from": "dataset",
     }
@@ -496,7 +505,9 @@ def read_map(
 
 __all__ = [
     "AV2_DEFAULT_SIZES",
+    "AV2_FOCAL_CATEGORY",
     "AV2_MARK_KINDS",
+    "AV2_SCORED_CATEGORY",
     "AV2_TYPE_MAP",
     "Argoverse2Source",
     "read_map",
