@@ -1,5 +1,5 @@
-"""Multimodal predictions over the map (the paper's Fig. 4): ground truth, history, and each mode
-coloured by its probability."""
+"""Multimodal predictions over the map (the paper's Fig. 4): ground truth, history, and each agent's modes
+coloured by rank, drawn by probability; metre axes and a legend of what the picture shows."""
 
 from __future__ import annotations
 
@@ -9,29 +9,54 @@ from collections.abc import Mapping
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from numpy.typing import NDArray
 
 from simmf.scene.scene import Scene
 from simmf.scene.types import AgentType
-from simmf.viz.scene import draw_agents, draw_map, save_figure
+from simmf.viz.scene import agent_legend_handles, agents_in_view, draw_agents, draw_map, save_figure
+
+#: Colour of each agent's modes by rank (most likely first; cycled beyond 8 modes): ColorBrewer Dark2,
+#: reordered so the first modes differ from the agent-type colours.
+MODE_COLORS = ("#7570b3", "#d95f02", "#1b9e77", "#e7298a", "#e6ab02", "#a6761d", "#66a61e", "#666666")
 
 
 def draw_predictions(ax: plt.Axes, traj: NDArray[np.float64], prob: NDArray[np.float64],
-                     cmap: str = "viridis", min_prob: float = 0.01) -> None:
-    """Draw ``traj [A, K, T, 2]``: colour, width and opacity by each mode's probability relative to the
-    agent's most likely mode (``prob [A, K]``), most likely drawn last (on top)."""
-    cm = plt.get_cmap(cmap)
+                     min_prob: float = 0.01) -> dict[int, list[float]]:
+    """Draw ``traj [A, K, T, 2]``: each agent's modes coloured by rank (:data:`MODE_COLORS`, most likely first),
+    width and opacity by probability relative to the agent's most likely mode (``prob [A, K]``), the most likely
+    drawn last (on top); modes below ``min_prob`` are left out. Returns ``{rank: [probability of that rank's
+    mode of each agent drawn]}`` (rank 0 = most likely) for the legend."""
+    drawn: dict[int, list[float]] = {}
     for a in range(traj.shape[0]):
         top = float(prob[a].max()) if prob.shape[1] else 0.0
-        order = np.argsort(prob[a])
-        for k in order:
+        if top <= 0:
+            continue
+        order = np.argsort(-prob[a], kind="stable")
+        for rank in range(len(order) - 1, -1, -1):
+            k = order[rank]
             p = float(prob[a, k])
-            if p < min_prob or top <= 0:
+            if p < min_prob:
                 continue
             r = p / top
-            ax.plot(traj[a, k, :, 0], traj[a, k, :, 1], "-", color=cm(r), lw=0.6 + 1.6 * r,
-                    alpha=0.35 + 0.65 * r, zorder=5)
-            ax.plot(traj[a, k, -1, 0], traj[a, k, -1, 1], "o", color=cm(r), ms=2 + 3 * r, zorder=5)
+            c = MODE_COLORS[rank % len(MODE_COLORS)]
+            ax.plot(traj[a, k, :, 0], traj[a, k, :, 1], "-", color=c, lw=0.6 + 1.6 * r, alpha=0.35 + 0.65 * r,
+                    zorder=5)
+            ax.plot(traj[a, k, -1, 0], traj[a, k, -1, 1], "o", color=c, ms=2 + 3 * r, alpha=0.35 + 0.65 * r, zorder=5)
+            drawn.setdefault(rank, []).append(p)
+    return drawn
+
+
+def mode_legend_handles(drawn: Mapping[int, list[float]]) -> list[Line2D]:
+    """One legend entry per mode rank drawn (:func:`draw_predictions`): ``mode k (p 0.42)`` for one agent,
+    ``mode k (mean p 0.42)`` for several (the mean over the agents drawn)."""
+    out = []
+    for rank in sorted(drawn):
+        ps = drawn[rank]
+        what = f"p {ps[0]:.2f}" if len(ps) == 1 else f"mean p {float(np.mean(ps)):.2f}"
+        out.append(Line2D([], [], color=MODE_COLORS[rank % len(MODE_COLORS)], lw=1.6, marker="o", ms=3,
+                          label=f"mode {rank + 1} ({what})"))
+    return out
 
 
 def focus_window(scene: Scene, t: int, idx: NDArray[np.int64], half_size_m: float = 35.0
@@ -57,8 +82,10 @@ def plot_predictions(scene: Scene, t: int, predictions: Mapping[str, tuple[NDArr
                      half_size_m: float = 35.0) -> Figure:
     """One panel per forecaster: ``predictions[name] = (agent_index [A], traj [A, K, T, 2], prob [A, K])``.
 
-    Ground-truth futures are black dashed lines; histories and agents at ``t`` as in :func:`plot_scene`.
-    The view is a ``2 * half_size_m`` square around the busiest part of the scene (see :func:`focus_window`).
+    Ground-truth futures are black dashed lines; histories and agents at ``t`` as in :func:`plot_scene`;
+    modes as in :func:`draw_predictions`. The view is a ``2 * half_size_m`` square around the busiest part of
+    the scene (see :func:`focus_window`), with metre axes at equal scale. Each panel's legend (right of it)
+    lists the agent types in view, the ego when in view, history, ground truth and each mode rank drawn.
     """
     names = list(predictions)
     cols = min(len(names), 2)
@@ -77,18 +104,26 @@ def plot_predictions(scene: Scene, t: int, predictions: Mapping[str, tuple[NDArr
         draw_agents(ax, scene, t, history_steps=history_steps, alpha=0.7)
         idx, traj, prob = predictions[n]
         t1 = min(t + 1 + horizon_steps, scene.num_timesteps)
+        gt = False
         for i in idx:
             m = scene.valid[i, t:t1]
             g = scene.positions[i, t:t1][m]
             ax.plot(g[:, 0], g[:, 1], "--", color="k", lw=1.0, zorder=6)
-        draw_predictions(ax, traj, prob)
+            gt |= len(g) > 1
+        drawn = draw_predictions(ax, traj, prob)
         ax.set_xlim(b[0], b[2])
         ax.set_ylim(b[1], b[3])
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
         nv = int((scene.types[idx] == AgentType.VEHICLE).sum())
         ax.set_title(f"{n}: {len(idx)} agents ({nv} vehicles), K={traj.shape[1]}", fontsize=9)
-    sm = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(0, 1))
-    fig.colorbar(sm, ax=axes[0].tolist(), fraction=0.02, label="mode probability / most likely mode's")
-    fig.suptitle(f"{scene.source} / {scene.scene_id}  t={t}  (black dashed: ground truth)", fontsize=10)
+        handles = agent_legend_handles(scene, t, agents_in_view(scene, t, b), history_steps)
+        if gt:
+            handles.append(Line2D([], [], color="k", ls="--", lw=1.0, label="ground truth"))
+        handles += mode_legend_handles(drawn)
+        if handles:
+            ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+    fig.suptitle(f"{scene.source} / {scene.scene_id}  t={t}", fontsize=10)
     if out is not None:
         save_figure(fig, out)
     return fig
@@ -97,7 +132,8 @@ def plot_predictions(scene: Scene, t: int, predictions: Mapping[str, tuple[NDArr
 def plot_agent_modes(example: Mapping[str, object], out: str | os.PathLike[str] | None = None,
                      title: str = "") -> Figure:
     """One agent's most probable modes (``simmf.evaluation.latents.example_modes``): history, ground-truth
-    future and each mode coloured by probability, endpoints labelled with their latent sequence; metre axes."""
+    future and each mode coloured by rank (legend: rank and probability), endpoints labelled with their latent
+    sequence; metre axes."""
     modes = np.asarray(example["modes"], dtype=float)
     prob = np.asarray(example["probabilities"], dtype=float)
     valid = np.asarray(example["valid"], dtype=bool)
@@ -108,12 +144,12 @@ def plot_agent_modes(example: Mapping[str, object], out: str | os.PathLike[str] 
     modes = np.concatenate([np.broadcast_to(now, (modes.shape[0], 1, 2)), modes], 1)  # from the current position
     fut = np.concatenate([now[None], fut], 0)
     fig, ax = plt.subplots(figsize=(5.5, 5.0), dpi=130)
-    draw_predictions(ax, modes[None, valid], prob[None, valid])
+    drawn = draw_predictions(ax, modes[None, valid], prob[None, valid])
     for k in np.flatnonzero(valid):
         ax.annotate("".join(str(int(z)) for z in lat[k]) + f" ({prob[k]:.2f})", modes[k, -1], fontsize=6,
                     xytext=(3, 3), textcoords="offset points", zorder=6)
-    ax.plot(hist[:, 0], hist[:, 1], "-", color="0.3", lw=2, label="history")
-    ax.plot(fut[:, 0], fut[:, 1], "--", color="crimson", lw=1.5, label="ground truth", zorder=7)
+    h = ax.plot(hist[:, 0], hist[:, 1], "-", color="0.3", lw=2, label="history")
+    g = ax.plot(fut[:, 0], fut[:, 1], "--", color="crimson", lw=1.5, label="ground truth", zorder=7)
     ax.plot(hist[-1, 0], hist[-1, 1], "o", color="0.1", ms=5)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
@@ -121,7 +157,7 @@ def plot_agent_modes(example: Mapping[str, object], out: str | os.PathLike[str] 
     name = AgentType(int(example["type"])).name.lower()  # type: ignore[call-overload]
     ax.set_title(title or f"{name} {example['agent']} at t={example['t']}: top-{int(valid.sum())} modes "
                  "(label: latent per step, probability)", fontsize=8)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(handles=[*h, *g, *mode_legend_handles(drawn)], fontsize=7, loc="best")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     if out is not None:

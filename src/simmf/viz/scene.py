@@ -16,10 +16,12 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection, PatchCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, Polygon
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch, Polygon
 from numpy.typing import NDArray
 
 from simmf.maps.elements import DividerKind
@@ -41,6 +43,10 @@ DIVIDER_STYLE: dict[DividerKind, tuple[str, float, Any]] = {
     DividerKind.UNKNOWN: ("#999999", 0.6, None),
 }
 TYPE_COLOR = {AgentType.VEHICLE: "#1f77b4", AgentType.PEDESTRIAN: "#e377c2", AgentType.CYCLIST: "#2ca02c"}
+#: Edge colour of the ego's box.
+EGO_EDGE = "#ff7f0e"
+#: Smallest pedestrian radius drawn (m).
+MIN_PEDESTRIAN_RADIUS_M = 0.35
 
 
 def draw_map(ax: Axes, vmap: VectorMap, bounds: tuple[float, float, float, float] | None = None,
@@ -119,15 +125,46 @@ def draw_agents(ax: Axes, scene: Scene, t: int, colors: Sequence[Any] | None = N
             if len(p) > 1:
                 ax.plot(p[:, 0], p[:, 1], "-", color=col, lw=1.0, alpha=0.6, zorder=2)
         if scene.types[i] == AgentType.PEDESTRIAN:
-            ax.add_patch(Circle((x, y), radius=max(float(scene.sizes[i, 1]) / 2, 0.35), color=col, alpha=alpha,
-                                zorder=3))
+            ax.add_patch(Circle((x, y), radius=max(float(scene.sizes[i, 1]) / 2, MIN_PEDESTRIAN_RADIUS_M), color=col,
+                                alpha=alpha, zorder=3))
         else:
-            ec = "#ff7f0e" if scene.is_ego[i] else "k"
+            ec = EGO_EDGE if scene.is_ego[i] else "k"
             ax.add_patch(Polygon(agent_box(x, y, h, float(scene.sizes[i, 0]), float(scene.sizes[i, 1])),
                                  closed=True, facecolor=col, edgecolor=ec, lw=1.2 if scene.is_ego[i] else 0.5,
                                  alpha=alpha, zorder=3))
         if labels:
             ax.annotate(str(scene.agent_ids[i]), (x, y), fontsize=5, zorder=4, ha="center", va="bottom")
+
+
+def agents_in_view(scene: Scene, t: int, bounds: tuple[float, float, float, float] | None = None
+                   ) -> NDArray[np.int64]:
+    """Indices of the agents valid at ``t`` whose position lies inside ``bounds`` (m; None: all of them)."""
+    idx = scene.valid_at(t)
+    if bounds is None or not idx.size:
+        return idx
+    p = scene.positions[idx, t]
+    x0, y0, x1, y1 = bounds
+    return idx[(p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1)]
+
+
+def agent_legend_handles(scene: Scene, t: int, idx: NDArray[np.int64], history_steps: int = 0) -> list[Artist]:
+    """Legend entries for the agents ``idx`` drawn at ``t``: one per agent type present (boxes; circles for
+    pedestrians), ``ego`` when the ego is among them, ``history`` when one of them has a history drawn
+    (:func:`draw_agents` with ``history_steps``)."""
+    types = {int(x) for x in scene.types[idx]}
+    handles: list[Artist] = []
+    for k, c in TYPE_COLOR.items():
+        if int(k) not in types:
+            continue
+        if k == AgentType.PEDESTRIAN:
+            handles.append(Line2D([], [], ls="none", marker="o", ms=6, color=c, label=k.name.lower()))
+        else:
+            handles.append(Patch(facecolor=c, edgecolor="k", lw=0.5, label=k.name.lower()))
+    if scene.is_ego[idx].any():
+        handles.append(Patch(facecolor="none", edgecolor=EGO_EDGE, lw=1.2, label="ego"))
+    if history_steps > 0 and t > 0 and scene.valid[idx, max(0, t - history_steps):t].any():
+        handles.append(Line2D([], [], color="0.4", lw=1.0, alpha=0.6, label="history"))
+    return handles
 
 
 def scene_bounds(scene: Scene, t: int | None = None, margin_m: float = 10.0) -> tuple[float, float, float, float]:
@@ -175,8 +212,9 @@ def plot_scene(scene: Scene, t: int | None = None, out: str | os.PathLike[str] |
     ax.set_ylabel("y [m]")
     n = len(scene.valid_at(t))
     ax.set_title(title or f"{scene.source} / {scene.scene_id}  t={t} ({scene.timestamps[t]:.1f} s)  agents={n}")
-    handles = [Polygon(np.zeros((3, 2)), color=c, label=k.name.lower()) for k, c in TYPE_COLOR.items()]
-    ax.legend(handles=handles, loc="upper right", fontsize=7)
+    handles = agent_legend_handles(scene, t, agents_in_view(scene, t, b), history_steps)
+    if handles:
+        ax.legend(handles=handles, loc="upper right", fontsize=7)
     if out is not None:
         save_figure(fig, out)
     return fig
