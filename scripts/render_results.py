@@ -74,6 +74,42 @@ def eth_ucy_variants(results: Path) -> str:
     return render_table(recs, rows, cols)
 
 
+def eth_ucy_cvar_scope(results: Path) -> str:
+    """The scept preset with the CVaR re-weighting taken per clique (the run before ``loss.cvar_scope``,
+    ``results/diagnostics/eth_ucy_scept_clique_cvar.json``) and per agent (ScePT's, the current preset)."""
+    now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
+    before = read_records(results / "diagnostics" / "eth_ucy_scept_clique_cvar.json")
+    recs = [*before, *now]
+    lines = ["| split | CVaR taken per | N = 1 minADE / minFDE | N = 5 | N = 20 | steps |", "|---|---|---|---|---|---|"]
+    for split in SCEPT_ORIGINAL_ETH_UCY:
+        for label, method in (("clique (before)", "scept_clique_cvar"), ("agent (ScePT's)", "scept")):
+            where = {"split": split, "method": method, "modes": "joint"}
+            one = _one(recs, metric="min_ade_1", **where)
+            if one is None:
+                continue
+            lines.append(f"| {split} | {label} | " + " | ".join(_pair(recs, n, where) for n in (1, 5, 20))
+                         + f" | {one.train_steps} |")
+    return "\n".join(lines)
+
+
+def eth_ucy_same_steps(results: Path) -> str:
+    """Every model variant's kept checkpoints at the steps that more than one variant reached (joint modes,
+    seed 0): a same-data, same-steps comparison (one seed, so a difference is not yet a claim)."""
+    recs = [r for r in read_records(results / "eth_ucy.json") if r.modes == "joint" and r.train_steps]
+    by_step: dict[tuple[str, int], set[str]] = {}
+    for r in recs:
+        by_step.setdefault((r.split, int(r.train_steps or 0)), set()).add(r.method)
+    shared = sorted(((sp, st) for (sp, st), ms in by_step.items() if len(ms) > 1), key=lambda k: (k[0] != "zara1", k))
+    if not shared:
+        return "- No two variants share a kept checkpoint step yet."
+    lines = ["| split | step | model | N = 1 minADE / minFDE | N = 5 | N = 20 |", "|---|---|---|---|---|---|"]
+    for split, step in shared:
+        for m in sorted(by_step[(split, step)], key=lambda m: (m != "scept", m)):
+            where = {"split": split, "method": m, "modes": "joint", "train_steps": step}
+            lines.append(f"| {split} | {step} | `{m}` | " + " | ".join(_pair(recs, n, where) for n in (1, 5, 20)) + " |")
+    return "\n".join(lines)
+
+
 def demo(results: Path) -> str:
     """The demo's headline metrics per forecaster (mean ± std over the training seeds)."""
     recs = read_records(results / "demo.json")
@@ -148,6 +184,8 @@ def demo_notes(results: Path) -> str:
 
 RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_calibration_notes": eth_ucy_calibration_notes,
+    "eth_ucy_same_steps": eth_ucy_same_steps,
+    "eth_ucy_cvar_scope": eth_ucy_cvar_scope,
     "demo_notes": demo_notes,
     "eth_ucy_calibration": eth_ucy_calibration,
     "eth_ucy_variants": eth_ucy_variants,
