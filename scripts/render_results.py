@@ -106,7 +106,8 @@ def eth_ucy_same_steps(results: Path) -> str:
     for split, step in shared:
         for m in sorted(by_step[(split, step)], key=lambda m: (m != "scept", m)):
             where = {"split": split, "method": m, "modes": "joint", "train_steps": step}
-            lines.append(f"| {split} | {step} | `{m}` | " + " | ".join(_pair(recs, n, where) for n in (1, 5, 20)) + " |")
+            cells = " | ".join(_pair(recs, n, where) for n in (1, 5, 20))
+            lines.append(f"| {split} | {step} | `{m}` | {cells} |")
     return "\n".join(lines)
 
 

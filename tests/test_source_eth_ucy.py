@@ -169,3 +169,30 @@ def test_social_gan_layout(root: Path, tmp_path: Path) -> None:
     assert count_windows(sg, "test") == 2356
     with pytest.raises(SourceError, match="not found"):
         EthUcySource(tmp_path, "eth").load_scene("test/biwi_eth")
+
+
+def test_bundled_eth_ucy_model_beats_constant_velocity_on_the_held_out_scene(zara1: Scene) -> None:
+    """``Predictor.pretrained("eth_ucy")`` (the scept preset trained without crowds_zara01) on zara01, every
+    10th timestep: its best of 6 joint modes ends closer to the truth than constant velocity, on average."""
+    from simmf import Predictor
+
+    p = Predictor.pretrained("eth_ucy", num_modes=6)
+    assert p.model.config.time.dt == pytest.approx(zara1.dt) and p.horizon_steps == 12
+    h = p.horizon_steps
+    ours, cv = [], []
+    for t in range(8, zara1.num_timesteps - h, 10):
+        out = p.predict(zara1, t)
+        np.testing.assert_allclose(out.probabilities.sum(1), 1.0, atol=1e-5)
+        idx = out.agent_index
+        ok = zara1.valid[idx, t + 1:t + 1 + h].all(1) & zara1.valid[idx, t - 1]
+        if not ok.any():
+            continue
+        end = zara1.positions[idx[ok], t + h]
+        best = np.linalg.norm(out.trajectories[ok][:, :, -1] - end[:, None], axis=-1).min(1)
+        vel = (zara1.positions[idx[ok], t] - zara1.positions[idx[ok], t - 1]) / zara1.dt
+        ours.extend(best)
+        cv.extend(np.linalg.norm(zara1.positions[idx[ok], t] + vel * h * zara1.dt - end, axis=-1))
+    assert len(ours) > 100
+    assert np.mean(ours) < 0.85 * np.mean(cv), (np.mean(ours), np.mean(cv))  # 0.74 vs 0.97 m when shipped
+    with pytest.raises(ValueError, match="unknown pretrained model"):
+        Predictor.pretrained("nowhere")

@@ -431,7 +431,7 @@ def predict(
                    f"scene {index} (choose with --split / --index)", err=True)
     _require_positive(modes=modes)
     sc = resolve_scene(scene, split, index)
-    p = Predictor.from_checkpoint(checkpoint, modes) if checkpoint else Predictor.pretrained(modes)
+    p = Predictor.from_checkpoint(checkpoint, modes) if checkpoint else Predictor.pretrained("synthetic", modes)
     for w in compatibility_warnings(p.model.config, p.train_config, sc, bundled=checkpoint is None):
         typer.echo(f"simmf: warning: {w}", err=True)
     tt = sc.num_timesteps // 2 if t is None else t

@@ -66,6 +66,10 @@ class OnlinePrediction:
         return self.trajectories[np.arange(len(k)), k]
 
 
+#: name -> weights-only checkpoint under ``simmf/resources`` (model cards: ``docs/models/<name>.md``)
+PRETRAINED: dict[str, str] = {"synthetic": "synthetic_simmf.ckpt", "eth_ucy": "eth_ucy_scept.ckpt"}
+
+
 class Predictor:
     """A model plus its clique former, ready for repeated low-latency calls."""
 
@@ -85,14 +89,18 @@ class Predictor:
         return cls(model, tc.clique_config(), num_modes, device, tc)
 
     @classmethod
-    def pretrained(cls, num_modes: int = 10) -> Predictor:
-        """The small model for the synthetic world shipped inside the package."""
+    def pretrained(cls, name: str = "synthetic", num_modes: int = 10) -> Predictor:
+        """A small model shipped inside the package, by name (see :data:`PRETRAINED` and the model cards in
+        ``docs/models/``): ``"synthetic"`` (simmf on the synthetic world, 2 Hz) or ``"eth_ucy"`` (the ``scept``
+        preset trained on the seven ETH/UCY files other than crowds_zara01, 2.5 Hz, pedestrians)."""
         from importlib.resources import files
 
-        path = files("simmf") / "resources" / "synthetic_simmf.ckpt"
+        if name not in PRETRAINED:
+            raise ValueError(f"unknown pretrained model {name!r}; bundled: {sorted(PRETRAINED)}")
+        path = files("simmf") / "resources" / PRETRAINED[name]
         if not path.is_file():
-            raise FileNotFoundError("this simmf installation has no bundled pretrained model "
-                                    "(resources/synthetic_simmf.ckpt); train one with `simmf train`")
+            raise FileNotFoundError(f"this simmf installation has no bundled pretrained model {name!r} "
+                                    f"(resources/{PRETRAINED[name]}); train one with `simmf train`")
         return cls.from_checkpoint(str(path), num_modes)
 
     @property
