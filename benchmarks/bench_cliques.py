@@ -14,18 +14,24 @@ curbs of a map without crosswalks). For every map and size: the median of ``--re
 only (the ScePT preset) and of all criteria, with the per-stage medians of the all-criteria call
 (candidates, distance, lanes, direction, barrier, combine, partition; ``prepare`` is the input check),
 the number of candidate pairs and edges, and peak memory under ``tracemalloc`` (a separate call). The
-partition's quality is compared with the previous method (Louvain + merge, ``split_method="louvain"``)
-on the same graph at N <= 1,000: the kept intra-clique share of the total alpha and the number of cut
-strong edges (alpha >= 2, i.e. closest future distance within half the radius, or two terms). At the
-``--ref-sizes`` (default 200) the per-pair reference runs once and must give the same edges, weights,
-reasons and cliques.
+default configuration judges only the bounded candidates (``CliqueConfig.max_neighbours``: each agent's
+nearest at every propagated step); at N <= ``--quality-max`` (1,000) the same snapshot is also formed
+with every pair within reach (``max_neighbours=None``, the former behaviour, timed once), and both
+partitions are scored on that all-pairs graph: the kept intra-clique share of the total alpha and the
+number of cut strong edges (alpha >= 2, i.e. closest future distance within half the radius, or two
+terms). The agglomeration is also compared with the previous split (Louvain + merge,
+``split_method="louvain"``) on the all-pairs graph. At the ``--ref-sizes`` (default 200) the per-pair
+reference runs once and must give the same edges, weights, reasons and cliques.
 
 **Real scenes.** Every scene of the real datasets present under ``--data`` (Waymo Open Motion,
 nuScenes-mini through ScenarioNet, the INTERACTION windows), each at the timestep with the most valid
-agents: all criteria (median of ``--repeats``) and distance only, stages, and equality with the
-reference.
+agents: all criteria (median of ``--repeats``) and distance only, stages, equality with the reference,
+and whether the bounded candidates give the same cliques as all pairs.
 
-Everything runs on one thread (``OMP_NUM_THREADS`` etc. default to 1 here). Map indices and the
+Everything runs on one thread (``OMP_NUM_THREADS`` etc. default to 1 here). Every call is timed in
+wall time and in CPU time (``time.process_time``); the per-stage timings are CPU time by default
+(``--stage-clock wall`` for wall time): on a machine whose cores are busy with other jobs, the wall time
+of a call is mostly waiting for a core, the CPU time is the work it did. Map indices and the
 reference's per-map relations are built before timing. Prints markdown tables, writes
 ``benchmarks/results/cliques.json`` and ``cliques_time.png`` beside it (log-log: all criteria and distance
 only per map with the reference points, the stage breakdown per map, and time per candidate pair, with
@@ -74,14 +80,16 @@ REAL: tuple[tuple[str, str], ...] = (("waymo", "waymo-open-motion"), ("scenarion
 
 
 # ---------------------------------------------------------------------------------------- timing
-def time_call(fn: Callable[[], Any], repeats: int) -> tuple[float, list[Any]]:
-    """Median wall time (s) of ``repeats`` calls, and every call's result."""
-    times, results = [], []
+def time_call(fn: Callable[[], Any], repeats: int) -> tuple[float, float, list[Any]]:
+    """Median wall time and median CPU time (s, ``time.process_time``: one thread, so the work done and not
+    the waits for a busy core) of ``repeats`` calls, and every call's result."""
+    times, cpus, results = [], [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         results.append(fn())
         times.append(time.perf_counter() - t0)
-    return statistics.median(times), results
+        cpus.append(time.process_time() - c0)
+    return statistics.median(times), statistics.median(cpus), results
 
 
 def peak_memory(fn: Callable[[], Any]) -> float:
@@ -117,7 +125,7 @@ def same_result(a: CliqueResult, b: CliqueResult) -> bool:
 def measure(args: Args, repeats: int, valid: np.ndarray | None = None,
             memory: bool = True) -> dict[str, Any]:
     """Timings of both configurations on one snapshot (``args`` of ``from_states``)."""
-    row: dict[str, Any] = {"time_s": {}, "peak_mib": {}}
+    row: dict[str, Any] = {"time_s": {}, "cpu_s": {}, "peak_mib": {}}
     res_all: CliqueResult | None = None
     for name, cfg in CONFIGS.items():
         former = CliqueFormer(cfg)
@@ -126,8 +134,8 @@ def measure(args: Args, repeats: int, valid: np.ndarray | None = None,
             return former.from_states(*args, valid=valid)
 
         call()  # warm the per-map caches
-        t, results = time_call(call, repeats)
-        row["time_s"][name] = t
+        t, c, results = time_call(call, repeats)
+        row["time_s"][name], row["cpu_s"][name] = t, c
         if memory:
             row["peak_mib"][name] = peak_memory(call)
         if name == "all":
@@ -144,7 +152,7 @@ def measure(args: Args, repeats: int, valid: np.ndarray | None = None,
 
 
 def candidate_pairs(args: Args, cfg: CliqueConfig) -> int:
-    """Number of candidate pairs the STRtree search hands to the distance stage."""
+    """Number of candidate pairs the candidate search of ``cfg`` hands to the distance stage."""
     from simmf.cliques.distance import candidate_pair_chunks, propagation_velocity
 
     xy, hd, vel, ty, vmap, dt = args
@@ -152,7 +160,34 @@ def candidate_pairs(args: Args, cfg: CliqueConfig) -> int:
     cm = cfg.lane_c if (cfg.lanes_on and vmap is not None) else np.zeros_like(cfg.lane_c)
     radius = np.maximum(cfg.d0, cm).max(axis=1)[ty]
     k0 = 0 if cfg.include_current_step else 1
-    return sum(i.size for i, _ in candidate_pair_chunks(xy, u, radius, dt, k0, cfg.horizon_steps, cfg.chunk_agents))
+    return sum(i.size for i, _ in candidate_pair_chunks(xy, u, radius, dt, k0, cfg.horizon_steps, cfg.chunk_agents,
+                                                        cfg.max_neighbours))
+
+
+def compare_all_pairs(args: Args, res: CliqueResult, valid: np.ndarray | None = None) -> dict[str, Any]:
+    """The same snapshot with every pair within reach (``max_neighbours=None``, timed once): the bounded
+    result's cliques and the all-pairs cliques scored on the all-pairs graph, and the agglomeration against
+    Louvain + merge on that graph."""
+    cfg = CONFIGS["all"]
+    former = CliqueFormer(cfg.replace(max_neighbours=None))
+    former.from_states(*args, valid=valid)  # warm
+    t_full, c_full, (full,) = time_call(lambda: former.from_states(*args, valid=valid), 1)
+    q_bounded, q_full = quality(full, res.clique_ids), quality(full, full.clique_ids)
+    t0 = time.perf_counter()
+    old = partition(full.adjacency(), full.valid, cfg.max_clique_size, method="louvain")
+    t_old = time.perf_counter() - t0
+    q_old = quality(full, old)
+    return {
+        "all_pairs": {"time_s": t_full, "cpu_s": c_full, "edges": int(full.edges.shape[0]),
+                      "candidate_pairs": candidate_pairs(args, former.config) if valid is None else None,
+                      "bounded": q_bounded, "all_pairs": q_full,
+                      "kept_share_ratio": q_bounded["kept_share"] / max(q_full["kept_share"], 1e-12),
+                      "cut_strong_ratio": q_bounded["cut_strong"] / max(q_full["cut_strong"], 1)},
+        "partition_quality": {"agglomerate": q_full, "louvain": q_old, "louvain_partition_s": t_old,
+                              "agglomerate_partition_s": full.timings["partition"],
+                              "kept_share_ratio": q_full["kept_share"] / max(q_old["kept_share"], 1e-12),
+                              "cut_strong_ratio": q_full["cut_strong"] / max(q_old["cut_strong"], 1)},
+    }
 
 
 # ---------------------------------------------------------------------------------------- density sweep
@@ -175,23 +210,17 @@ def sweep(data: Path, maps: list[str], sizes: list[int], ref_sizes: list[int], q
             res: CliqueResult = row.pop("_result")
             row |= {"map": loc, "lanes": len(vmap.lanes), "crosswalks": len(vmap.crosswalks), "agents": n,
                     "candidate_pairs": candidate_pairs(args, CONFIGS["all"])}
-            row["us_per_candidate_pair"] = 1e6 * row["time_s"]["all"] / max(row["candidate_pairs"], 1)
+            row["us_per_candidate_pair"] = 1e6 * row["cpu_s"]["all"] / max(row["candidate_pairs"], 1)
             if n <= quality_max:
-                q_new = quality(res, res.clique_ids)
-                t0 = time.perf_counter()
-                old = partition(res.adjacency(), res.valid, CONFIGS["all"].max_clique_size, method="louvain")
-                t_old = time.perf_counter() - t0
-                q_old = quality(res, old)
-                row["partition_quality"] = {"agglomerate": q_new, "louvain": q_old, "louvain_partition_s": t_old,
-                                            "kept_share_ratio": q_new["kept_share"] / max(q_old["kept_share"], 1e-12),
-                                            "cut_strong_ratio": q_new["cut_strong"] / max(q_old["cut_strong"], 1)}
+                row |= compare_all_pairs(args, res)
             if n in ref_sizes:
                 xy, hd, vel, ty, vm, dt = args  # build the per-map relations first, like the map index
                 reference_form_cliques_from_states(xy[:2], hd[:2], vel[:2], ty[:2], vm, dt, config=CONFIGS["all"])
-                t0 = time.perf_counter()
-                ref = reference_form_cliques_from_states(*args, config=CONFIGS["all"])
-                row["reference_s"] = time.perf_counter() - t0
+                t_ref, c_ref, (ref,) = time_call(
+                    lambda a=args: reference_form_cliques_from_states(*a, config=CONFIGS["all"]), 1)
+                row["reference_s"], row["reference_cpu_s"] = t_ref, c_ref
                 row["speedup_vs_reference"] = row["reference_s"] / row["time_s"]["all"]
+                row["speedup_vs_reference_cpu"] = c_ref / row["cpu_s"]["all"]
                 row["reference_equal"] = same_result(res, ref)
             rows.append(row)
             print(f"[bench_cliques] {loc} {n} agents: all {row['time_s']['all'] * 1e3:.1f} ms "
@@ -225,6 +254,10 @@ def real_scenes(data: Path, repeats: int, max_scenes: int | None) -> tuple[list[
             row = measure(args, repeats, valid=valid, memory=False)
             res: CliqueResult = row.pop("_result")
             ref = reference_form_cliques_from_states(*args, config=CONFIGS["all"], valid=valid)
+            full = CliqueFormer(CONFIGS["all"].replace(max_neighbours=None)).from_states(*args, valid=valid)
+            row["same_cliques_as_all_pairs"] = bool((full.clique_ids == res.clique_ids).all())
+            row["kept_share_vs_all_pairs"] = (quality(full, res.clique_ids)["kept_share"]
+                                              / max(quality(full, full.clique_ids)["kept_share"], 1e-12))
             row |= {"dataset": name, "scene": key, "t": t, "agents": int(valid.sum()),
                     "lanes": len(sc.map.lanes) if sc.map is not None else 0, "reference_equal": same_result(res, ref)}
             rows.append(row)
@@ -244,6 +277,8 @@ def exponents(rows: list[dict[str, Any]], n_min: int = 200) -> dict[str, dict[st
         rs = sorted((r for r in rows if r["map"] == loc and r["agents"] >= n_min), key=lambda r: r["agents"])
         n = [r["agents"] for r in rs]
         e: dict[str, float | None] = {"all": loglog_slope(n, [r["time_s"]["all"] for r in rs]),
+                                      "all_cpu": loglog_slope(n, [r["cpu_s"]["all"] for r in rs])
+                                      if all("cpu_s" in r for r in rs) else None,
                                       "distance": loglog_slope(n, [r["time_s"]["distance"] for r in rs]),
                                       "candidate_pairs": loglog_slope(n, [r["candidate_pairs"] for r in rs]),
                                       "edges": loglog_slope(n, [max(r["edges"], 1) for r in rs])}
@@ -254,9 +289,17 @@ def exponents(rows: list[dict[str, Any]], n_min: int = 200) -> dict[str, dict[st
 
 
 def run(a: argparse.Namespace) -> dict[str, Any]:
+    import simmf.cliques.former as former_module
+
     t0 = time.perf_counter()
-    rows = sweep(a.data, a.maps, a.sizes, a.ref_sizes, a.quality_max, a.repeats, a.seed)
-    real, skipped = real_scenes(a.data, a.repeats, a.max_real_scenes) if not a.no_real else ([], ["--no-real"])
+    clock = former_module.clock
+    if a.stage_clock == "cpu":
+        former_module.clock = time.process_time  # stage timings in CPU time (see --stage-clock)
+    try:
+        rows = sweep(a.data, a.maps, a.sizes, a.ref_sizes, a.quality_max, a.repeats, a.seed)
+        real, skipped = real_scenes(a.data, a.repeats, a.max_real_scenes) if not a.no_real else ([], ["--no-real"])
+    finally:
+        former_module.clock = clock
     return {
         "benchmark": "cliques",
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -267,6 +310,7 @@ def run(a: argparse.Namespace) -> dict[str, Any]:
                     "threads": int(os.environ.get("OMP_NUM_THREADS", "1")),
                     "load_average_at_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None},
         "repeats": a.repeats,
+        "stage_clock": a.stage_clock,
         "seed": a.seed,
         "strong_alpha": STRONG_ALPHA,
         "targets_ms": {str(k): v for k, v in TARGETS_MS.items()},
@@ -278,6 +322,11 @@ def run(a: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def _times(r: dict[str, Any]) -> dict[str, float]:
+    """A row's call times by configuration (s): CPU time where measured, else wall time."""
+    return r["cpu_s"] if "cpu_s" in r else r["time_s"]
+
+
 def _ms(x: float) -> str:
     return f"{x * 1e3:,.1f}"
 
@@ -287,30 +336,58 @@ def markdown(report: dict[str, Any]) -> str:
     rows = report["rows"]
     lines = [f"Maps: {report['map']}; median of {report['repeats']} calls, "
              f"{report['machine'].get('threads', 1)} thread.", ""]
-    head = ["map", "agents", "candidate pairs", "edges", "distance only ms", "all criteria ms", "target ms",
-            "µs / pair", "peak MiB", "cliques (max)", "reference s", "speed-up", "equal"]
+    cpu = all("cpu_s" in r for r in rows)
+    ref: list[tuple[str, Callable[[dict[str, Any]], str]]] = [
+        ("reference s", lambda r: f"{r['reference_s']:.2f}"),
+        ("speed-up", lambda r: f"{r['speedup_vs_reference']:.0f}x")]
+    if cpu:
+        ref += [("reference CPU s", lambda r: f"{r['reference_cpu_s']:.2f}"),
+                ("speed-up CPU", lambda r: f"{r['speedup_vs_reference_cpu']:.0f}x")]
+    ref += [("equal", lambda r: "yes" if r["reference_equal"] else "**NO**")]
+    head = ["map", "agents", "candidate pairs", "edges", "distance only ms", "all criteria ms",
+            *(["all criteria CPU ms"] if cpu else []), "target ms", "CPU µs / pair" if cpu else "µs / pair",
+            "peak MiB", "cliques (max)",
+            *(h for h, _ in ref)]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         tgt = report.get("targets_ms", {}).get(str(r["agents"]))
         lines.append("| " + " | ".join([
             r["map"], f"{r['agents']:,}", f"{r['candidate_pairs']:,}", f"{r['edges']:,}", _ms(r["time_s"]["distance"]),
-            _ms(r["time_s"]["all"]), "-" if tgt is None else f"{tgt:g}", f"{r['us_per_candidate_pair']:.2f}",
-            f"{r['peak_mib'].get('all', float('nan')):.1f}", f"{r['cliques']:,} ({r['max_clique']})",
-            f"{r['reference_s']:.2f}" if "reference_s" in r else "-",
-            f"{r['speedup_vs_reference']:.0f}x" if "reference_s" in r else "-",
-            ("yes" if r["reference_equal"] else "**NO**") if "reference_s" in r else "-"]) + " |")
-    lines += ["", "Stages of the all-criteria call (ms, medians):", "",
+            _ms(r["time_s"]["all"]), *([_ms(r["cpu_s"]["all"])] if cpu else []), "-" if tgt is None else f"{tgt:g}",
+            f"{r['us_per_candidate_pair']:.2f}", f"{r['peak_mib'].get('all', float('nan')):.1f}",
+            f"{r['cliques']:,} ({r['max_clique']})", *(f(r) if "reference_s" in r else "-" for _, f in ref)]) + " |")
+    clock = "CPU ms (`time.process_time`)" if report.get("stage_clock") == "cpu" else "ms"
+    lines += ["", f"Stages of the all-criteria call ({clock}, medians):", "",
               "| map | agents | " + " | ".join(STAGES) + " |", "|" + "---|" * (len(STAGES) + 2)]
     for r in rows:
         cells = " | ".join(_ms(r["stages_all_s"][s]) for s in STAGES)
         lines.append(f"| {r['map']} | {r['agents']:,} | {cells} |")
     ex = report.get("exponents", {})
     if ex:
-        keys = ["all", "distance", "candidate_pairs", "edges", *[s for s in STAGES if s != "prepare"]]
+        keys = ["all", *(["all_cpu"] if any(e.get("all_cpu") is not None for e in ex.values()) else []), "distance",
+                "candidate_pairs", "edges", *[s for s in STAGES if s != "prepare"]]
         lines += ["", "Growth exponents from 200 agents up (log-log slope against agents; 1 = linear, 2 = quadratic):",
                   "", "| map | " + " | ".join(keys) + " |", "|" + "---|" * (len(keys) + 1)]
         for loc, e in ex.items():
             lines.append(f"| {loc} | " + " | ".join("-" if e.get(k) is None else f"{e[k]:.2f}" for k in keys) + " |")
+    b = [r for r in rows if "all_pairs" in r]
+    if b:
+        lines += ["", "Bounded candidates (default `max_neighbours`) vs every pair within reach (`max_neighbours=None`,"
+                  " the former behaviour, one call), both partitions scored on the all-pairs graph (kept share: "
+                  "intra-clique alpha / total alpha; cut strong: edges with alpha >= "
+                  f"{report['strong_alpha']:g} between cliques):", "",
+                  "| map | agents | candidate pairs bounded / all | edges bounded / all | all criteria CPU ms "
+                  "bounded / all | kept share bounded / all | ratio | cut strong bounded / all | ratio |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for r in b:
+            ap = r["all_pairs"]
+            cand = "-" if ap.get("candidate_pairs") is None else f"{ap['candidate_pairs']:,}"
+            lines.append(
+                f"| {r['map']} | {r['agents']:,} | {r['candidate_pairs']:,} / {cand} | {r['edges']:,} / "
+                f"{ap['edges']:,} | {_ms(r['cpu_s']['all'])} / {_ms(ap['cpu_s'])} | "
+                f"{ap['bounded']['kept_share']:.4f} / {ap['all_pairs']['kept_share']:.4f} | "
+                f"{ap['kept_share_ratio']:.3f} | {ap['bounded']['cut_strong']:,} / {ap['all_pairs']['cut_strong']:,} "
+                f"of {ap['all_pairs']['strong']:,} | {ap['cut_strong_ratio']:.3f} |")
     q = [r for r in rows if "partition_quality" in r]
     if q:
         lines += ["", "Partition quality, agglomeration vs the previous Louvain + merge on the same graph (kept "
@@ -324,25 +401,31 @@ def markdown(report: dict[str, Any]) -> str:
                 f"| {r['map']} | {r['agents']:,} | {pq['agglomerate']['kept_share']:.4f} / "
                 f"{pq['louvain']['kept_share']:.4f} | {pq['kept_share_ratio']:.3f} | "
                 f"{pq['agglomerate']['cut_strong']:,} / {pq['louvain']['cut_strong']:,} of {pq['louvain']['strong']:,}"
-                f" | {pq['cut_strong_ratio']:.3f} | {_ms(r['stages_all_s']['partition'])} / "
+                f" | {pq['cut_strong_ratio']:.3f} | "
+                f"{_ms(pq.get('agglomerate_partition_s', r['stages_all_s']['partition']))} / "
                 f"{_ms(pq['louvain_partition_s'])} |")
     real = report.get("real_rows", [])
+    bounded = any("same_cliques_as_all_pairs" in r for r in real)
     if real:
+        u = "CPU ms" if all("cpu_s" in r for r in real) else "ms"
         lines += ["", "Real scenes at their true density (busiest timestep of each scene):", "",
-                  "| dataset | scenes | agents (median / max) | all criteria ms (median / max) | distance only ms "
-                  "(median / max) | slowest stage (busiest scene) | equal to reference |",
-                  "|---|---|---|---|---|---|---|"]
+                  f"| dataset | scenes | agents (median / max) | all criteria {u} (median / max) | distance only {u} "
+                  "(median / max) | slowest stage (busiest scene) | equal to reference |"
+                  + (" same cliques as all pairs | kept share bounded / all pairs (min) |" if bounded else ""),
+                  "|---|---|---|---|---|---|---|" + ("---|---|" if bounded else "")]
         for ds in dict.fromkeys(r["dataset"] for r in real):
             rs = [r for r in real if r["dataset"] == ds]
             big = max(rs, key=lambda r: r["agents"])
             slow = max(STAGES, key=lambda s: big["stages_all_s"][s])
             ag = [r["agents"] for r in rs]
-            ta = [r["time_s"]["all"] for r in rs]
-            td = [r["time_s"]["distance"] for r in rs]
+            ta = [_times(r)["all"] for r in rs]
+            td = [_times(r)["distance"] for r in rs]
             eq = sum(r["reference_equal"] for r in rs)
             lines.append(f"| {ds} | {len(rs)} | {statistics.median(ag):g} / {max(ag)} | {_ms(statistics.median(ta))} / "
                          f"{_ms(max(ta))} | {_ms(statistics.median(td))} / {_ms(max(td))} | {slow} "
-                         f"{_ms(big['stages_all_s'][slow])} ms ({big['agents']} agents) | {eq} / {len(rs)} |")
+                         f"{_ms(big['stages_all_s'][slow])} ms ({big['agents']} agents) | {eq} / {len(rs)} |"
+                         + (f" {sum(r.get('same_cliques_as_all_pairs', False) for r in rs)} / {len(rs)} | "
+                            f"{min(r.get('kept_share_vs_all_pairs', 1.0) for r in rs):.3f} |" if bounded else ""))
     for s in report.get("real_skipped", []):
         lines.append(f"- skipped {s}")
     return "\n".join(lines)
@@ -361,23 +444,24 @@ def plot(report: dict[str, Any], out: Path) -> Path:
         rs = sorted((r for r in rows if r["map"] == loc), key=lambda r: r["agents"])
         n = [r["agents"] for r in rs]
         short = loc.removeprefix("DR_")
-        main.append(Series(f"{short}: all", n, [r["time_s"]["all"] for r in rs], "o-", f"C{k}"))
-        main.append(Series(f"{short}: distance only", n, [r["time_s"]["distance"] for r in rs], "s--", f"C{k}"))
-        ref = [(r["agents"], r["reference_s"]) for r in rs if "reference_s" in r]
+        main.append(Series(f"{short}: all", n, [_times(r)["all"] for r in rs], "o-", f"C{k}"))
+        main.append(Series(f"{short}: distance only", n, [_times(r)["distance"] for r in rs], "s--", f"C{k}"))
+        ref = [(r["agents"], r.get("reference_cpu_s", r["reference_s"])) for r in rs if "reference_s" in r]
         if ref:
             main.append(Series(f"{short}: per-pair reference", [a for a, _ in ref], [b for _, b in ref], "k*", f"C{k}"))
-        per_pair.append(Series(short, n, [r["time_s"]["all"] / max(r["candidate_pairs"], 1) for r in rs], "o-",
+        per_pair.append(Series(short, n, [_times(r)["all"] / max(r["candidate_pairs"], 1) for r in rs], "o-",
                                f"C{k}"))
     first = sorted((r for r in rows if r["map"] == maps[0]), key=lambda r: r["agents"])
     for k, st in enumerate(s for s in STAGES if s != "prepare"):
         stages.append(Series(st, [r["agents"] for r in first], [max(r["stages_all_s"][st], 1e-7) for r in first],
                              ".-", f"C{k}"))
-    total = Series("all (total)", [r["agents"] for r in first], [r["time_s"]["all"] for r in first], "ko-")
+    total = Series("all (total)", [r["agents"] for r in first], [_times(r)["all"] for r in first], "ko-")
+    unit = "CPU time" if all("cpu_s" in r for r in rows) else "time"
     return loglog_figure(out, [
         {"series": main, "title": "Clique formation on real maps at density", "xlabel": "agents",
-         "ylabel": "time per call [s]", "anchor": main[0]},
+         "ylabel": f"{unit} per call [s]", "anchor": main[0]},
         {"series": [total, *stages], "title": f"All criteria, stages ({maps[0].removeprefix('DR_')})",
-         "xlabel": "agents", "ylabel": "time per call [s]", "anchor": total},
+         "xlabel": "agents", "ylabel": f"{unit} per call [s]", "anchor": total},
         {"series": per_pair, "title": "All criteria, time per candidate pair", "xlabel": "agents",
          "ylabel": "s per candidate pair", "slopes": (0.0, 1.0), "anchor": per_pair[0]},
     ], width_in=5.5)
@@ -388,13 +472,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="sizes 50 and 200 on one map, one repeat, 3 real scenes each")
     ap.add_argument("--sizes", type=int, nargs="+", default=[50, 200, 1000, 3000])
     ap.add_argument("--ref-sizes", type=int, nargs="+", default=[200])
-    ap.add_argument("--quality-max", type=int, default=1000, help="largest size compared with Louvain")
+    ap.add_argument("--quality-max", type=int, default=1000,
+                    help="largest size also formed with all pairs (quality, Louvain comparison)")
     ap.add_argument("--maps", nargs="+", default=list(MAPS))
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data", type=Path, default=Path(os.environ.get("SIMMF_SHARED_DATA", DATA)))
     ap.add_argument("--max-real-scenes", type=int, default=None, help="scenes per real dataset (default all)")
     ap.add_argument("--no-real", action="store_true", help="skip the real scenes")
+    ap.add_argument("--stage-clock", choices=("cpu", "wall"), default="cpu",
+                    help="clock of the per-stage timings: CPU time of this process (default; on a loaded machine the "
+                         "wall time of a stage is mostly waiting for a core) or wall time")
     ap.add_argument("--out", type=Path, default=None,
                     help="JSON path (default benchmarks/results/cliques.json, with --quick benchmarks/results/quick/)")
     a = ap.parse_args(argv)

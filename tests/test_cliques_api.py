@@ -72,6 +72,9 @@ def test_presets_switch_the_criteria() -> None:
         ({"split_method": "spectral"}, "split_method"),
         ({"barrier_kinds": frozenset({"moat"})}, "unknown divider kind"),
         ({"louvain_max_level": 0}, "louvain_max_level"),
+        ({"max_neighbours": 0}, "max_neighbours"),
+        ({"max_neighbours": 2.5}, "max_neighbours"),
+        ({"max_neighbours": True}, "max_neighbours"),
     ],
 )
 def test_config_validation_names_the_field(kwargs: dict[str, object], match: str) -> None:
@@ -91,12 +94,16 @@ def test_config_round_trip_and_hash() -> None:
     assert partial.name == "wo_D" and partial.lane_c[V, V] == 50.0 and partial.lane_c[V, P] == 15.0
     with pytest.raises(ValueError, match=r"unknown field\(s\) \['max_size'\]"):
         CliqueConfig.from_dict({"max_size": 3})
+    for m in (None, 3):
+        assert CliqueConfig.from_dict(CliqueConfig(max_neighbours=m).to_dict()).max_neighbours == m
 
 
 def test_pair_tables_are_symmetric_matrices() -> None:
     cfg = CliqueConfig()
     for m in (cfg.d0, cfg.direction_d, cfg.lane_c):
         np.testing.assert_array_equal(m, m.T)
+        assert not m.flags.writeable  # computed once per config, shared by every call
+    assert cfg.replace(distance_radius={**cfg.distance_radius, "VV": 30.0}).d0[V, V] == 30 and cfg.d0[V, V] == 20
     assert cfg.d0[V, V] == 20 and cfg.d0[V, P] == 5 and cfg.d0[P, P] == 3 and cfg.d0[V, C] == 10
     assert (cfg.direction_d < cfg.d0).all()
 

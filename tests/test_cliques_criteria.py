@@ -15,6 +15,7 @@ from simmf.cliques.distance import (
     candidate_pair_chunks,
     closest_future_distance,
     distance_term,
+    neighbour_pairs,
     propagation_velocity,
 )
 from simmf.maps import BARRIER_KINDS_DEFAULT, Divider, DividerKind, Lane, VectorMap
@@ -86,6 +87,74 @@ def test_candidates_cover_every_close_pair() -> None:
     missing = {(int(a), int(b)) for a, b in zip(ii[need], jj[need], strict=True)} - got
     assert not missing
     assert len(got) < ii.size / 4  # the tree prunes most of the 44,850 pairs
+
+
+def brute_force_neighbours(xy: np.ndarray, u: np.ndarray, dt: float, k0: int, k1: int, m: int) -> set[tuple[int, int]]:
+    """The definition: at each step every agent keeps its m nearest others (squared distance, ties by
+    index); a pair counts when either kept the other."""
+    n = xy.shape[0]
+    out: set[tuple[int, int]] = set()
+    for k in range(k0, k1 + 1):
+        q = xy + (k * dt) * u
+        for i in range(n):
+            d = q[i] - q
+            d2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+            d2[i] = np.inf
+            for j in np.lexsort((np.arange(n), d2))[:min(m, n - 1)].tolist():
+                out.add((min(i, j), max(i, j)))
+    return out
+
+
+@pytest.mark.parametrize("m", [1, 2, 6])
+def test_neighbour_candidates_are_the_nearest_at_each_step(m: int) -> None:
+    rng = np.random.default_rng(m)
+    # random crowd, an integer grid at rest (exact ties everywhere), coincident agents, tiny scenes
+    grid = np.stack(np.meshgrid(np.arange(6.0), np.arange(5.0)), -1).reshape(-1, 2) * 3.0
+    same = np.repeat(rng.uniform(0, 20, (6, 2)), 3, axis=0)
+    scenes = [(rng.uniform(0, 60, (150, 2)), rng.normal(0, 5, (150, 2))),
+              (grid, np.zeros_like(grid)), (same, np.repeat(rng.normal(0, 2, (6, 2)), 3, axis=0)),
+              (rng.uniform(0, 5, (2, 2)), np.zeros((2, 2))), (rng.uniform(0, 5, (3, 2)), rng.normal(0, 1, (3, 2)))]
+    for xy, u in scenes:
+        radius = np.full(xy.shape[0], 40.0)
+        i, j = neighbour_pairs(xy, u, radius, 0.5, 1, 11, m)
+        assert (i < j).all() and (np.diff(i * xy.shape[0] + j) > 0).all()  # sorted, unique
+        assert set(zip(i.tolist(), j.tolist(), strict=True)) == brute_force_neighbours(xy, u, 0.5, 1, 11, m)
+        # at most m per agent and step, in either direction
+        assert np.bincount(np.r_[i, j], minlength=xy.shape[0]).max() <= 2 * m * 11
+
+
+def test_neighbour_candidates_stay_linear_as_density_grows() -> None:
+    """Bounded candidates: at most m per agent and step whatever the density (4x the agents on the same
+    area), while the pairs within reach grow with the density."""
+    rng = np.random.default_rng(5)
+    bounded, every = [], []
+    for n in (500, 2000):
+        xy, u = rng.uniform(0, 100, (n, 2)), rng.normal(0, 5, (n, 2))
+        i, _ = neighbour_pairs(xy, u, np.full(n, 40.0), 0.5, 1, 11, 6)
+        bounded.append(i.size / n)
+        every.append(sum(c.size for c, _ in candidate_pair_chunks(xy, u, np.full(n, 40.0), 0.5, 1, 11, 512)) / n)
+    assert max(bounded) <= 6 * 11
+    assert every[1] > 3.5 * every[0] and every[1] > 20 * bounded[1]
+
+
+def test_neighbour_cap_at_n_equals_all_pairs() -> None:
+    """With max_neighbours >= N - 1 every pair is a candidate: the same result as no cap."""
+    rng = np.random.default_rng(11)
+    rows = [(int(rng.choice([V, P])), *rng.uniform(-20, 20, 2), rng.uniform(-np.pi, np.pi), rng.uniform(0, 8))
+            for _ in range(40)]
+    for vmap in (None, divided_road()):
+        a = run(rows, vmap, SIMMF.replace(max_neighbours=None))
+        b = run(rows, vmap, SIMMF.replace(max_neighbours=39))
+        c = run(rows, vmap, SIMMF.replace(max_neighbours=2))
+        assert a.edges.tolist() == b.edges.tolist() and a.clique_ids.tolist() == b.clique_ids.tolist()
+        assert a.pruned_pairs.tolist() == b.pruned_pairs.tolist()
+        # a tight cap keeps a subset of the edges, with the same weights
+        ka = {tuple(e): w for e, w in zip(a.edges.tolist(), a.weights.tolist(), strict=True)}
+        assert c.edges.shape[0] < a.edges.shape[0]
+        assert all(ka[tuple(e)] == w for e, w in zip(c.edges.tolist(), c.weights.tolist(), strict=True))
+        status, _, _ = c.pair_status(*a.edges[~np.isin(a.edges[:, 0] * 40 + a.edges[:, 1],
+                                                        c.edges[:, 0] * 40 + c.edges[:, 1])][0])
+        assert status in ("none", "pruned")
 
 
 def test_panel2_distance_threshold_and_scept_weight() -> None:

@@ -20,6 +20,8 @@ VARIANTS = [
     {"barrier_kinds": frozenset(DividerKind), "horizon_steps": 4},
     {"direction_horizon_s": 2.0, "receding_speed_mps": 0.0, "lane_weight": 0.5},
     {"alpha_cap": 2.0, "lane_min_reach_m": 40.0, "chunk_agents": 3},
+    {"max_neighbours": None},
+    {"max_neighbours": 1, "chunk_agents": 5},
 ]
 
 
@@ -75,13 +77,34 @@ def test_reference_on_dense_scene_with_big_components() -> None:
     assert fast.edges.shape[0] > 30
 
 
+def test_reference_neighbour_cap_with_exact_ties() -> None:
+    """Agents on an integer grid at rest or all moving alike, some coincident: the m nearest at each step
+    tie everywhere; fast path and reference break the ties the same way (by index)."""
+    rng = np.random.default_rng(8)
+    vmap = random_map(rng, size=40.0)
+    grid = np.stack(np.meshgrid(np.arange(7.0), np.arange(6.0)), -1).reshape(-1, 2) * 4.0 - 12.0
+    xy = np.concatenate([grid, grid[:5]])  # five coincident pairs
+    n = xy.shape[0]
+    heading = np.zeros(n)
+    types = np.where(np.arange(n) % 4 == 0, 1, 0).astype(np.int64)
+    for speed in (0.0, 3.0):
+        vel = np.stack([np.full(n, speed), np.zeros(n)], axis=1)
+        for m in (1, 2, 5):
+            cfg = CliqueConfig(max_neighbours=m)
+            fast = form_cliques_from_states(xy, heading, vel, types, vmap, 0.5, config=cfg)
+            ref = reference_form_cliques_from_states(xy, heading, vel, types, vmap, 0.5, config=cfg)
+            assert_same(fast, ref, f"grid speed {speed} m {m}")
+            assert fast.edges.shape[0] >= 10
+
+
 @pytest.mark.realdata
 @pytest.mark.parametrize(("location", "n"), [("DR_USA_Intersection_MA", 300), ("DR_USA_Intersection_GL", 200),
-                                             ("DR_USA_Roundabout_FT", 200)])
+                                             ("DR_USA_Roundabout_FT", 200), ("DR_USA_Intersection_MA", 1000)])
 def test_reference_on_crowded_real_maps(location: str, n: int) -> None:
     """Dense scenes on real INTERACTION Lanelet2 maps (vehicles on lanes, pedestrians on crosswalks or
-    curbs): the vectorised path (STRtree barrier candidates, lane bit sets, agglomerative partition)
-    equals the per-pair reference, with every criterion active."""
+    curbs), up to 1,000 agents on one intersection: the vectorised path (bounded neighbour candidates,
+    STRtree barrier candidates, lane bit sets, agglomerative partition) equals the per-pair reference,
+    with every criterion active."""
     from conftest import shared_data_dir
     from simmf.cliques.crowd import crowd_snapshot
     from simmf.sources.interaction import read_lanelet_map

@@ -6,11 +6,12 @@ rail, curb, double solid line) with the orientation test
 (:func:`simmf.maps.geometry.segments_intersect`: ``A, B`` on opposite sides of ``CD`` and ``C, D``
 on opposite sides of ``AB``; touching counts). Candidates come from the map's STRtree over divider
 segments of the barrier kinds only (built once per map and kind set, cached weakly), queried with the
-bounding boxes of all pairs at once, so only the separators near a pair are tested, never all pairs x
-all lines. The exact test runs in two numpy passes over the (pair, segment) candidates: the four
-orientations, then the touching cases only for the few candidates with a zero orientation (the same
-formulas as :func:`~simmf.maps.geometry.segments_intersect`, so the answers are identical). The gate
-removes the distance term (see :mod:`simmf.cliques.combine`); a lane relation, being a path in the
+bounding boxes of all pairs at once (the envelopes of the pair segments, the cheapest geometries to
+build), so only the separators near a pair are tested, never all pairs x all lines. The exact test
+runs in two numpy passes over the (pair, segment) candidates: the four orientations, then the
+touching cases only for the few candidates with a zero orientation (the same formulas as
+:func:`~simmf.maps.geometry.segments_intersect`, so the answers are identical). The gate removes the
+distance term (see :mod:`simmf.cliques.combine`); a lane relation, being a path in the
 lane graph, is not cut by it.
 
 Without a map, or with no separator of the chosen kinds, no pair is blocked; nor is a pair of
@@ -30,7 +31,7 @@ from numpy.typing import NDArray
 from simmf.cliques.combine import REASON_BARRIER
 from simmf.cliques.criterion import Criterion, PairBlock, Snapshot, Verdict
 from simmf.maps.elements import DividerKind
-from simmf.maps.geometry import orientation, segments_intersect
+from simmf.maps.geometry import segments_intersect
 from simmf.maps.vector_map import VectorMap
 
 F64 = NDArray[np.float64]
@@ -57,13 +58,18 @@ def barrier_segments(vmap: VectorMap, kinds: frozenset[DividerKind]) -> tuple[sh
 def _crossing(p: F64, q: F64, a: F64, b: F64) -> NDArray[np.bool_]:
     """:func:`~simmf.maps.geometry.segments_intersect` of ``p -> q`` and ``a -> b`` (``[K, 2]``): the
     proper-crossing test for all, the touching tests only where an orientation is exactly zero (elsewhere
-    they are False), so the answer is the same, at a fraction of the work."""
-    o1 = np.sign(orientation(p, q, a))
-    o2 = np.sign(orientation(p, q, b))
-    o3 = np.sign(orientation(a, b, p))
-    o4 = np.sign(orientation(a, b, q))
-    out = (o1 * o2 < 0) & (o3 * o4 < 0)
-    z = np.flatnonzero((o1 * o2 * o3 * o4) == 0)
+    they are False), so the answer is the same, at a fraction of the work. The orientations are
+    :func:`~simmf.maps.geometry.orientation` written out on the coordinate columns (same operations)."""
+    px, py, qx, qy = p[:, 0], p[:, 1], q[:, 0], q[:, 1]
+    ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
+    dx, dy, ex, ey = qx - px, qy - py, bx - ax, by - ay
+    o1 = np.sign(dx * (ay - py) - dy * (ax - px))
+    o2 = np.sign(dx * (by - py) - dy * (bx - px))
+    o3 = np.sign(ex * (py - ay) - ey * (px - ax))
+    o4 = np.sign(ex * (qy - ay) - ey * (qx - ax))
+    o12, o34 = o1 * o2, o3 * o4
+    out = (o12 < 0) & (o34 < 0)
+    z = np.flatnonzero(o12 * o34 == 0)
     if z.size:
         out[z] = segments_intersect(p[z], q[z], a[z], b[z])
     return out
@@ -81,9 +87,7 @@ def blocked_by_barrier(
     tree, a, b = barrier_segments(vmap, kinds)
     if len(a) == 0:
         return out
-    boxes = shapely.box(np.minimum(p[:, 0], q[:, 0]), np.minimum(p[:, 1], q[:, 1]),
-                        np.maximum(p[:, 0], q[:, 0]), np.maximum(p[:, 1], q[:, 1]))
-    qi, si = tree.query(boxes)
+    qi, si = tree.query(shapely.linestrings(np.stack([p, q], axis=1)))  # by envelope: the pairs' boxes
     if qi.size == 0:
         return out
     hit = _crossing(p[qi], q[qi], a[si], b[si])

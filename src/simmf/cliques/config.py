@@ -30,6 +30,7 @@ and two thirds for pedestrians (personal space). ``c`` is how far the lane crite
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Iterator, Mapping
 from typing import Any
 
@@ -126,6 +127,11 @@ def pair_matrix(name: str, table: Mapping[str, float], allow_zero: bool = False)
     return m
 
 
+def _frozen(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    a.flags.writeable = False
+    return a
+
+
 @dataclasses.dataclass(frozen=True)
 class CliqueConfig:
     """All knobs of semantics-aware clique formation (see :mod:`simmf.cliques` for the formula).
@@ -157,6 +163,20 @@ class CliqueConfig:
     ``merge_small_cliques`` (louvain / greedy: re-merge fragments joined by edges while they fit),
     ``louvain_resolution`` (networkx Louvain's starting resolution), ``louvain_max_level`` (Louvain
     levels per call, None: all), ``seed`` (Louvain's seed, so results are deterministic).
+
+    Candidates (:func:`simmf.cliques.distance.candidate_pair_chunks`): ``max_neighbours`` (a number of
+    agents, per propagated step): at each step ``k0 .. horizon_steps`` every agent takes the
+    ``max_neighbours`` agents nearest to it at that step (Euclidean distance between the propagated
+    positions) as candidate partners, and a pair is judged when one of the two took the other at some
+    step. An agent thus has at most ``2 * max_neighbours * steps`` candidates whatever the density (in the
+    benchmark's crowds, 14-25 candidate pairs per agent with the default 8 and 11 steps), so the cost
+    grows as ``N`` rather than as the number of pairs within the radii (``N^2`` on a fixed map area).
+    ``None``: every pair within reach is judged (the former behaviour; use it where every weak edge must
+    be kept). What the cap drops are the weak edges to agents farther than the ``max_neighbours``
+    nearest: on the crowded INTERACTION sweep up to 200 agents the partition keeps at least 99 % of the
+    all-pairs intra-clique share of alpha; on real scenes with many parked vehicles (nuScenes) up to 3 %
+    less, from lane-term edges 15-40 m long to an agent's 10th-40th nearest (``benchmarks/bench_cliques.py``
+    reports both).
 
     ``chunk_agents``: agents per block of the pair computation (bounds peak memory).
     """
@@ -193,6 +213,7 @@ class CliqueConfig:
     louvain_resolution: float = 1.0
     louvain_max_level: int | None = 1
     seed: int = 0
+    max_neighbours: int | None = 8
     chunk_agents: int = 512
 
     def __post_init__(self) -> None:
@@ -217,6 +238,10 @@ class CliqueConfig:
             v = self.direction_horizon_s
             check("direction_horizon_s", isinstance(v, (int, float)) and np.isfinite(v) and v > 0,
                   "None or a finite number of seconds > 0")
+        if self.max_neighbours is not None:
+            v = self.max_neighbours
+            check("max_neighbours", isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1,
+                  "None or an integer >= 1 (agents per step)")
         if self.louvain_max_level is not None:
             check("louvain_max_level", isinstance(self.louvain_max_level, int) and self.louvain_max_level >= 1,
                   "None or an integer >= 1")
@@ -242,20 +267,20 @@ class CliqueConfig:
     def lanes_on(self) -> bool:
         return self.use_lanes and not self.use_distance_only
 
-    @property
+    @functools.cached_property
     def d0(self) -> NDArray[np.float64]:
-        """``[3, 3]`` distance radius ``d0`` (m) by AgentType codes."""
-        return pair_matrix("distance_radius", self.distance_radius)
+        """``[3, 3]`` distance radius ``d0`` (m) by AgentType codes. Read-only, computed once per config."""
+        return _frozen(pair_matrix("distance_radius", self.distance_radius))
 
-    @property
+    @functools.cached_property
     def direction_d(self) -> NDArray[np.float64]:
-        """``[3, 3]`` direction separation ``D`` (m)."""
-        return pair_matrix("direction_radius", self.direction_radius)
+        """``[3, 3]`` direction separation ``D`` (m). Read-only, computed once per config."""
+        return _frozen(pair_matrix("direction_radius", self.direction_radius))
 
-    @property
+    @functools.cached_property
     def lane_c(self) -> NDArray[np.float64]:
-        """``[3, 3]`` lane-term reach ``c`` (m)."""
-        return pair_matrix("lane_radius", self.lane_radius, allow_zero=True)
+        """``[3, 3]`` lane-term reach ``c`` (m). Read-only, computed once per config."""
+        return _frozen(pair_matrix("lane_radius", self.lane_radius, allow_zero=True))
 
     def horizon_s(self, dt: float) -> float:
         """Distance horizon in seconds (``horizon_steps * dt``)."""

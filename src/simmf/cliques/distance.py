@@ -14,9 +14,21 @@ The closest future distance of a pair is ``d_ij = min_k ||p_i(k) - p_j(k)||`` ov
 over the integers is at the floor or the ceiling of the continuous minimiser, clipped to
 ``[k0, K]``: exact, with no loop over time steps.
 
-Candidate pairs come from an STRtree over each agent's swept box (its positions over the horizon)
-expanded by half of the largest radius the agent's type can take part in, so no pair with
-``d_ij < radius`` is missed and far-apart pairs are never formed.
+Candidate pairs (:func:`candidate_pair_chunks`) come in one of two ways:
+
+* *bounded* (``CliqueConfig.max_neighbours = m``, the default): at every propagated step ``k = k0 .. K``
+  each agent takes the ``m`` agents nearest to it at that step (Euclidean distance between the
+  positions ``p(k)``, ties to the lower index); a pair is a candidate when, at some step, one of the two
+  is among the other's ``m`` nearest (:func:`neighbour_pairs`). A clique holds a handful of agents, and
+  its members are the agents that come closest, so the few nearest at each step are the ones that
+  matter; the candidates are at most ``2 m (K - k0 + 1)`` per agent whatever the density, so the
+  pairs grow as ``O(N m)``. Found with one ``cKDTree`` per step (k nearest within a bound beyond which
+  no pair can have a term), exact: ties at the ``m``-th neighbour are resolved by index, on recomputed
+  distances, as the reference does;
+* *all pairs within reach* (``max_neighbours = None``): an STRtree over each agent's swept box (its
+  positions over the horizon) expanded by half of the largest radius the agent's type can take part
+  in, so no pair with ``d_ij < radius`` is missed and far-apart pairs are never formed. At a fixed
+  map area the number of such pairs grows as ``N^2``.
 """
 
 from __future__ import annotations
@@ -26,6 +38,7 @@ from collections.abc import Iterator
 import numpy as np
 import shapely
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from simmf.scene.types import AgentType
 
@@ -72,18 +85,85 @@ def swept_boxes(xy: F64, u: F64, dt: float, k0: int, k1: int, expand: F64) -> ND
     return np.asarray(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
 
 
-def candidate_pair_chunks(
-    xy: F64, u: F64, radius_per_agent: F64, dt: float, k0: int, k1: int, chunk_agents: int
-) -> Iterator[tuple[I64, I64]]:
-    """Yield blocks of candidate pairs ``(i [M], j [M])`` with ``i < j`` (indices into ``xy``).
+def _nearest(q: F64, n: int, m: int, bound_m: float) -> tuple[I64, I64]:
+    """Each point's ``m`` nearest other points of its own group, for ``q [S * n, 2]`` (m) holding ``S``
+    groups (steps) of ``n`` points: ``(i [K], j [K])`` (indices within the group) with ``j`` among the
+    ``m`` nearest to ``i`` by squared distance ``dx*dx + dy*dy``, ties to the lower index. Points beyond
+    ``bound_m`` may be left out (they are never needed: see :func:`neighbour_pairs`).
 
-    A pair is a candidate when the agents' swept boxes, each grown by half its radius
-    ``radius_per_agent [N]`` (m), overlap: a necessary condition for ``d_ij < r_ij`` whenever
+    One ``cKDTree`` per group gives the ``m + 2`` nearest (self included). Where self comes first and
+    the ``(m + 1)``-th other point is clearly farther than the ``m``-th (relative gap 1e-9, far above the
+    rounding of either distance) the tree's ``m`` nearest are the exact set; the other rows (ties,
+    coincident points) are redone by brute force over their group with the exact order."""
+    total = q.shape[0]
+    kq = min(m + 2, n)
+    dist = np.empty((total, kq))
+    nb = np.empty((total, kq), dtype=np.int64)
+    for g0 in range(0, total, n):
+        qg = q[g0:g0 + n]
+        d_g, nb_g = cKDTree(qg).query(qg, k=kq, distance_upper_bound=bound_m)
+        dist[g0:g0 + n] = d_g.reshape(n, kq)
+        nb[g0:g0 + n] = nb_g.reshape(n, kq)
+    own = np.arange(total) % n
+    j = nb[:, 1:m + 1]
+    sure = (nb[:, 0] == own) & (dist[:, 1] > 0)
+    if kq == m + 2:  # else (n <= m + 1) the tree returned every point
+        sure &= ~np.isfinite(dist[:, m]) | (dist[:, m + 1] > dist[:, m] * (1.0 + 1e-9))
+    j = np.where(j < n, j, n)
+    for r in np.flatnonzero(~sure).tolist():
+        g0 = r - r % n
+        ax, ay = q[r, 0] - q[g0:g0 + n, 0], q[r, 1] - q[g0:g0 + n, 1]
+        e2 = ax * ax + ay * ay
+        e2[r - g0] = np.inf
+        best = np.lexsort((np.arange(n), e2))[:m]
+        j[r, : best.size] = best
+        j[r, best.size:] = n
+    i = np.broadcast_to(own[:, None], j.shape)
+    keep = j < n
+    return i[keep].astype(np.int64), j[keep].astype(np.int64)
+
+
+def neighbour_pairs(xy: F64, u: F64, radius_per_agent: F64, dt: float, k0: int, k1: int,
+                    max_neighbours: int) -> tuple[I64, I64]:
+    """Bounded candidates (module docstring): sorted unique pairs ``(i [M], j [M])``, ``i < j``, such
+    that at some step ``k0 <= k <= k1`` one agent is among the other's ``max_neighbours`` nearest
+    (positions ``xy + k dt u``, ``[N, 2]`` m and m/s). ``radius_per_agent [N]`` (m) only bounds the search:
+    a pair farther apart at a step than the largest radius plus ``(k1 - k0) dt`` times twice the top speed
+    cannot come within the radius, so it is never needed."""
+    n = xy.shape[0]
+    if n < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    m = min(int(max_neighbours), n - 1)
+    top = float(np.hypot(u[:, 0], u[:, 1]).max())
+    bound = float(radius_per_agent.max()) + 2.0 * (k1 - k0) * dt * top + 1.0
+    steps = np.arange(k0, k1 + 1)
+    q = (xy[None, :, :] + (steps * dt)[:, None, None] * u[None, :, :]).reshape(-1, 2)
+    i, j = _nearest(q, n, m, bound)
+    key = np.unique(np.minimum(i, j) * n + np.maximum(i, j))
+    return key // n, key % n
+
+
+def candidate_pair_chunks(
+    xy: F64, u: F64, radius_per_agent: F64, dt: float, k0: int, k1: int, chunk_agents: int,
+    max_neighbours: int | None = None,
+) -> Iterator[tuple[I64, I64]]:
+    """Yield blocks of candidate pairs ``(i [M], j [M])`` with ``i < j`` (indices into ``xy``), sorted.
+
+    ``max_neighbours`` None: a pair is a candidate when the agents' swept boxes, each grown by half its
+    radius ``radius_per_agent [N]`` (m), overlap: a necessary condition for ``d_ij < r_ij`` whenever
     ``r_ij <= (r_i + r_j) / 2``. The tree is queried ``chunk_agents`` agents at a time, so each block
-    holds at most ``chunk_agents`` agents' neighbourhoods.
+    holds at most ``chunk_agents`` agents' neighbourhoods. ``max_neighbours = m``: the bounded candidates
+    of :func:`neighbour_pairs`, in blocks of ``chunk_agents`` first agents.
     """
     n = xy.shape[0]
     if n < 2:
+        return
+    if max_neighbours is not None:
+        i, j = neighbour_pairs(xy, u, radius_per_agent, dt, k0, k1, max_neighbours)
+        cuts = np.searchsorted(i, np.arange(0, n, chunk_agents)[1:])
+        for a, b in zip(np.r_[0, cuts], np.r_[cuts, i.size], strict=True):
+            if b > a:
+                yield i[a:b], j[a:b]
         return
     boxes = swept_boxes(xy, u, dt, k0, k1, 0.5 * radius_per_agent + 1e-6)
     tree = shapely.STRtree(boxes)

@@ -2,9 +2,10 @@
 :func:`form_cliques_from_states` and the :class:`CliqueResult` with its explanations.
 
 Pipeline for one snapshot (all steps vectorised over pairs, in blocks of ``chunk_agents`` agents):
-candidate pairs (STRtree over swept boxes) -> closest future distance -> every active criterion of
-:data:`simmf.cliques.registry.CRITERIA` (lane relation, direction, barrier; each one
-:class:`~simmf.cliques.criterion.Criterion` object, timed once here under its name) -> alpha
+candidate pairs (each agent's ``max_neighbours`` nearest at every propagated step, or every pair
+within reach: :func:`~simmf.cliques.distance.candidate_pair_chunks`) -> closest future distance ->
+every active criterion of :data:`simmf.cliques.registry.CRITERIA` (lane relation, direction, barrier;
+each one :class:`~simmf.cliques.criterion.Criterion` object, timed once here under its name) -> alpha
 (:func:`simmf.cliques.combine.combine_verdicts`) -> bounded partition (:mod:`simmf.cliques.partition`).
 
 Without a map (ETH/UCY) the barrier and lane criteria are skipped: their gates are 1 and there is
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -33,7 +34,7 @@ from simmf.cliques.distance import (
     distance_term,
     propagation_velocity,
 )
-from simmf.cliques.partition import partition
+from simmf.cliques.partition import partition_edges
 from simmf.cliques.registry import criterion_stages
 from simmf.maps.vector_map import VectorMap
 from simmf.scene.scene import Scene
@@ -41,6 +42,10 @@ from simmf.scene.types import AgentType
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
+
+#: The clock of :attr:`CliqueResult.timings` (seconds; wall time). A benchmark on a loaded machine may set
+#: it to ``time.process_time`` to time the stages in CPU time (one thread: the work done, not the waits).
+clock: Callable[[], float] = time.perf_counter
 
 STAGES: tuple[str, ...] = ("prepare", "candidates", "distance", *criterion_stages(), "combine", "partition")
 
@@ -148,7 +153,10 @@ class CliqueResult:
                     f"{where}" + ("" if same else " (community split)"))
         if status == "pruned":
             return f"no edge: pruned by {', '.join(reasons)} (closest future distance {value:.2f} m); {where}"
-        return f"no edge: beyond the distance radius and no lane relation; {where}"
+        why = "beyond the distance radius and no lane relation"
+        if self.config.max_neighbours is not None:
+            why += f", or never among each other's {self.config.max_neighbours} nearest at a propagated step"
+        return f"no edge: {why}; {where}"
 
 
 def _as_array(name: str, value: ArrayLike, shape: tuple[int, ...], dtype: Any) -> NDArray[Any]:
@@ -251,7 +259,7 @@ class CliqueFormer:
         cfg = self.config
         criteria = registry.CRITERIA
         timings = dict.fromkeys((*STAGES[:-2], *(c.name for c in criteria), *STAGES[-2:]), 0.0)
-        t0 = time.perf_counter()
+        t0 = clock()
         xy_a, hd, vl, ty, va, dt = _validate_snapshot(xy, heading, vel, types, vmap, dt, valid)
         n = xy_a.shape[0]
 
@@ -275,16 +283,16 @@ class CliqueFormer:
         reach_m = np.maximum(d0m, cm).max(axis=1)
         radius = reach_m[tcode] if idx.size else np.zeros(0)
         agent_lane = np.full(n, -1, dtype=np.int64)
-        timings["prepare"] += time.perf_counter() - t0
+        timings["prepare"] += clock() - t0
         states: list[Any] = []
         for c in active:
-            t1 = time.perf_counter()
+            t1 = clock()
             st = c.prepare(snap)
             lanes = c.agent_lanes(st)
             if lanes is not None:
                 agent_lane[idx] = lanes
             states.append(st)
-            timings[c.name] += time.perf_counter() - t1
+            timings[c.name] += clock() - t1
         terms = [(c, st) for c, st in zip(active, states, strict=True) if c.adds_term]
         gates = [(c, st) for c, st in zip(active, states, strict=True) if not c.adds_term]
 
@@ -296,9 +304,9 @@ class CliqueFormer:
         p_j: list[I64] = []
         p_r: list[NDArray[Any]] = []
         p_d: list[NDArray[Any]] = []
-        t1 = time.perf_counter()
-        for ci, cj in candidate_pair_chunks(p, u, radius, dt, k0, k1, cfg.chunk_agents):
-            t2 = time.perf_counter()
+        t1 = clock()
+        for ci, cj in candidate_pair_chunks(p, u, radius, dt, k0, k1, cfg.chunk_agents, cfg.max_neighbours):
+            t2 = clock()
             timings["candidates"] += t2 - t1
             ti, tj = tcode[ci], tcode[cj]
             r0 = p[ci] - p[cj]
@@ -307,10 +315,10 @@ class CliqueFormer:
             a_dist = distance_term(d, d0m[ti, tj], cfg.alpha_cap)
             keep = (a_dist > 0) | (d < cm[ti, tj])
             block = PairBlock(ci, cj, ti, tj, r0, w, d, a_dist).take(keep)
-            t3 = time.perf_counter()
+            t3 = clock()
             timings["distance"] += t3 - t2
             block, verdicts = _block_verdicts(snap, block, terms, gates, timings)
-            t3 = time.perf_counter()
+            t3 = clock()
             alpha, edge, reasons = combine_verdicts(block.a_dist, [(c.reason, v) for c, v in verdicts],
                                                     cfg.edge_threshold)
             gi, gj = idx[block.i], idx[block.j]
@@ -323,20 +331,15 @@ class CliqueFormer:
             p_j.append(gj[pr])
             p_r.append(reasons[pr])
             p_d.append(block.d[pr])
-            t1 = time.perf_counter()
+            t1 = clock()
             timings["combine"] += t1 - t3
-        timings["candidates"] += time.perf_counter() - t1
-        t7 = time.perf_counter()
+        timings["candidates"] += clock() - t1
+        t7 = clock()
         edges, (weights, edist) = _gather(e_i, e_j, [e_w, e_d], [np.float64, np.float64])
         pruned, (prs, pdist) = _gather(p_i, p_j, [p_r, p_d], [np.uint8, np.float64])
-        adj = sp.csr_matrix(
-            (np.concatenate([weights, weights]),
-             (np.concatenate([edges[:, 0], edges[:, 1]]), np.concatenate([edges[:, 1], edges[:, 0]]))),
-            shape=(n, n),
-        )
-        labels = partition(adj, va, cfg.max_clique_size, cfg.louvain_resolution, cfg.seed, cfg.split_method,
-                           cfg.merge_small_cliques, cfg.louvain_max_level)
-        timings["partition"] += time.perf_counter() - t7
+        labels = partition_edges(n, edges, weights, va, cfg.max_clique_size, cfg.louvain_resolution, cfg.seed,
+                                 cfg.split_method, cfg.merge_small_cliques, cfg.louvain_max_level)
+        timings["partition"] += clock() - t7
         return CliqueResult(
             clique_ids=labels,
             edges=edges,
@@ -365,9 +368,9 @@ def _block_verdicts(snap: Snapshot, block: PairBlock, terms: list[tuple[Criterio
     def timed(items: list[tuple[Criterion, Any]], on: PairBlock) -> list[tuple[Criterion, Verdict]]:
         out = []
         for c, st in items:
-            t3 = time.perf_counter()
+            t3 = clock()
             out.append((c, c.evaluate(st, snap, on)))
-            timings[c.name] += time.perf_counter() - t3
+            timings[c.name] += clock() - t3
         return out
 
     verdicts = timed(terms, block)

@@ -37,8 +37,10 @@ b. *Refinement* (``AGGLOMERATE_REFINE_ROUNDS`` rounds): a node moves to a neighb
 c. Groups left disconnected by a move are split into their connected parts, and step a runs once
    more on the groups (fragments that fit together merge, as :func:`merge_small_cliques` does).
 
-Each step costs O(E) (sparse products and ``reduceat`` over the edge arrays), with a bounded number
-of rounds, so splitting a component costs about linear time in its edges. On crowded real
+Each step works on the edge arrays (``i < j``, weight) alone, with sorts of the edges touched,
+``bincount``, ``ufunc.at`` and ``connected_components`` (on big graphs a sparse product per refinement
+round), with a bounded number of rounds, so splitting a component costs about linear time in its edges
+(:func:`partition_edges` takes the edge list directly; :func:`partition` takes a matrix). On crowded real
 INTERACTION scenes it keeps as much or more of the edge weight inside cliques as Louvain + merge
 (``benchmarks/bench_cliques.py`` reports both; ``tests/test_cliques_partition.py`` checks it).
 Components of at most ``max_size`` nodes always end as one clique (any two of their adjacent groups
@@ -293,15 +295,53 @@ def _handshake_merge(n: int, gi: I64, gj: I64, w: F64, size0: I64, max_size: int
     return _capped_union(gi[order], gj[order], size, max_size)[label]
 
 
-def _refine(adj: sp.csr_matrix, nodes: I64, labels: I64, max_size: int) -> I64:
-    """Step b of the module docstring; ``labels [N]`` group per node (-1 outside ``nodes``)."""
+def _components_of(n: int, ei: I64, ej: I64) -> I64:
+    """Connected component per node ``[n]`` of the undirected graph with edges ``(ei, ej)`` (labels
+    ordered by each component's smallest node). The CSR arrays are built directly (edges sorted by
+    ``ei``, as they come here, are used as they are)."""
+    if ei.size > 1 and (ei[1:] < ei[:-1]).any():
+        order = np.argsort(ei, kind="stable")
+        ei, ej = ei[order], ej[order]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(ei, minlength=n), out=indptr[1:])
+    g = sp.csr_matrix((np.ones(ei.size, dtype=np.int8), ej, indptr), shape=(n, n))
+    return connected_components(g, directed=False)[1].astype(np.int64)
+
+
+#: Edges below which :func:`_refine` sums a node's weight into each group by sorting keys (less
+#: overhead) rather than with a sparse product (linear, for big graphs).
+REFINE_SPARSE_MIN_EDGES = 4096
+
+
+def _weight_into_groups(adj: sp.csr_matrix | None, ei: I64, ej: I64, ew: F64, lab: I64, k: int
+                        ) -> tuple[I64, I64, F64]:
+    """``(node v, group g, weight of v's edges into g)``, one entry per pair, sorted by ``(v, g)``; with
+    ``adj`` (the symmetric CSR of the edges) by a sparse product, else by sorting keys."""
+    if adj is None:
+        key, inv = np.unique(np.concatenate([ei * k + lab[ej], ej * k + lab[ei]]), return_inverse=True)
+        w = np.bincount(inv.ravel(), weights=np.concatenate([ew, ew]), minlength=key.size).astype(np.float64)
+        return (key // k).astype(np.int64), (key % k).astype(np.int64), w
     n = adj.shape[0]
+    nodes = np.flatnonzero(lab >= 0)
+    member = sp.csr_matrix((np.ones(nodes.size), (nodes, lab[nodes])), shape=(n, k))
+    into = adj @ member  # [N, K] CSR, one entry per (v, g)
+    into.sort_indices()
+    v = np.repeat(np.arange(n, dtype=np.int64), np.diff(into.indptr))
+    return v, into.indices.astype(np.int64), into.data
+
+
+def _refine(n: int, ei: I64, ej: I64, ew: F64, nodes: I64, labels: I64, max_size: int) -> I64:
+    """Step b of the module docstring on the graph of ``n`` nodes with edges ``ei < ej`` of weight ``ew``;
+    ``labels [n]`` group per node (-1 outside ``nodes``). Each round costs one pass over the edges
+    (:func:`_weight_into_groups`; a sparse product from :data:`REFINE_SPARSE_MIN_EDGES` edges)."""
+    adj = None
+    if ei.size >= REFINE_SPARSE_MIN_EDGES:
+        adj = sp.csr_matrix((np.concatenate([ew, ew]), (np.concatenate([ei, ej]), np.concatenate([ej, ei]))),
+                            shape=(n, n))
     lab = labels.copy()
     for _ in range(AGGLOMERATE_REFINE_ROUNDS):
         k = int(lab[nodes].max()) + 1
-        member = sp.csr_matrix((np.ones(nodes.size), (nodes, lab[nodes])), shape=(n, k))
-        into = (adj @ member).tocoo()  # [N, K]: edge weight of node v into group g
-        v, g, wv = into.row.astype(np.int64), into.col.astype(np.int64), into.data
+        v, g, wv = _weight_into_groups(adj, ei, ej, ew, lab, k)  # edge weight of node v into group g
         own_entry = g == lab[v]
         own = np.zeros(n)
         own[v[own_entry]] = wv[own_entry]
@@ -326,64 +366,76 @@ def _refine(adj: sp.csr_matrix, nodes: I64, labels: I64, max_size: int) -> I64:
     return lab
 
 
-def _split_disconnected(adj: sp.csr_matrix, nodes: I64, labels: I64) -> I64:
+def _split_disconnected(n: int, ei: I64, ej: I64, nodes: I64, labels: I64) -> I64:
     """Step c (first half): each group's connected parts become groups of their own."""
-    n = adj.shape[0]
-    e = sp.triu(adj, k=1).tocoo()
-    same = labels[e.row] == labels[e.col]
-    g = sp.coo_matrix((np.ones(int(same.sum())), (e.row[same], e.col[same])), shape=(n, n))
-    _, cc = connected_components(g, directed=False)
+    same = labels[ei] == labels[ej]
+    cc = _components_of(n, ei[same], ej[same])
     out = np.full(n, -1, dtype=np.int64)
     out[nodes] = cc[nodes]
     return out
 
 
-def _merge_groups(adj: sp.csr_matrix, nodes: I64, labels: I64, max_size: int) -> I64:
+def _merge_groups(n: int, ei: I64, ej: I64, ew: F64, nodes: I64, labels: I64, max_size: int) -> I64:
     """Step a on the groups of ``labels`` (group sizes as node weights)."""
-    _, lc = np.unique(labels[nodes], return_inverse=True)
-    lc = lc.astype(np.int64)
-    k = int(lc.max()) + 1
-    member = sp.csr_matrix((np.ones(nodes.size), (nodes, lc)), shape=(adj.shape[0], k))
-    c = sp.triu(member.T @ adj @ member, k=1).tocoo()
-    roots = _handshake_merge(k, c.row.astype(np.int64), c.col.astype(np.int64), c.data.astype(np.float64),
-                             np.bincount(lc, minlength=k), max_size)
-    out = np.full(adj.shape[0], -1, dtype=np.int64)
-    out[nodes] = roots[lc]
+    _, lc_nodes = np.unique(labels[nodes], return_inverse=True)
+    lc = np.full(n, -1, dtype=np.int64)
+    lc[nodes] = lc_nodes.ravel()
+    k = int(lc_nodes.max()) + 1
+    gi, gj = lc[ei], lc[ej]
+    cross = gi != gj
+    gi, gj, gw = gi[cross], gj[cross], ew[cross]
+    gi, gj, gw = _sum_parallel(k, np.minimum(gi, gj), np.maximum(gi, gj), gw)
+    roots = _handshake_merge(k, gi, gj, gw, np.bincount(lc_nodes.ravel(), minlength=k), max_size)
+    out = np.full(n, -1, dtype=np.int64)
+    out[nodes] = roots[lc[nodes]]
     return out
 
 
-def agglomerate(adj: sp.csr_matrix, active: NDArray[np.bool_], max_size: int) -> I64:
-    """Group per node ``[N]`` (-1 where not ``active``) by the bounded agglomeration of the module
-    docstring (steps a-c); groups hold at most ``max_size`` nodes and are connected."""
-    n = adj.shape[0]
+def upper_edges(adj: sp.csr_matrix) -> tuple[I64, I64, F64]:
+    """Edges ``(i < j [E], j [E], weight [E])`` of a symmetric adjacency, sorted by ``(i, j)``, zeros
+    dropped."""
+    u = sp.triu(sp.csr_matrix(adj), k=1).tocoo()
+    keep = u.data != 0
+    i, j, w = u.row[keep].astype(np.int64), u.col[keep].astype(np.int64), u.data[keep].astype(np.float64)
+    order = np.lexsort((j, i))
+    return i[order], j[order], w[order]
+
+
+def agglomerate_edges(n: int, ei: I64, ej: I64, ew: F64, active: NDArray[np.bool_], max_size: int) -> I64:
+    """Group per node ``[n]`` (-1 where not ``active``) by the bounded agglomeration of the module
+    docstring (steps a-c), for the edges ``ei < ej`` (sorted by ``(ei, ej)``, no duplicates) of weight
+    ``ew > 0``; groups hold at most ``max_size`` nodes and are connected. Works on the edge arrays (sorts,
+    ``bincount``, ``connected_components``; on big graphs one sparse product per refinement round): no
+    dense ``N x N`` matrix, no per-edge Python, each round about linear in the edges."""
     labels = np.full(n, -1, dtype=np.int64)
     nodes = np.flatnonzero(active)
     if nodes.size == 0:
         return labels
-    a = sp.csr_matrix(adj)
-    a = sp.csr_matrix(a.multiply(active[:, None]).multiply(active[None, :]))
-    a.eliminate_zeros()
+    keep = active[ei] & active[ej] & (ew != 0)
+    ei, ej, ew = ei[keep], ej[keep], ew[keep]
     # components that fit are cliques as they are (the agglomeration would end with them whole anyway)
-    _, comp = connected_components(a, directed=False)
-    comp_size = np.bincount(comp)
-    big = comp_size[comp] > max_size
+    comp = _components_of(n, ei, ej)
+    big = np.bincount(comp)[comp] > max_size
     labels[nodes] = comp[nodes] + n  # ids n.. for whole components, 0..n-1 for groups of big ones
     if not big.any():
         return labels
-    u = sp.triu(a, k=1).tocoo()
-    inb = big[u.row]  # both ends are in the same component
-    roots = _handshake_merge(n, u.row[inb].astype(np.int64), u.col[inb].astype(np.int64),
-                             u.data[inb].astype(np.float64), np.ones(n, dtype=np.int64), max_size)
+    inb = big[ei]  # both ends are in the same component
+    bi, bj, bw = ei[inb], ej[inb], ew[inb]
+    roots = _handshake_merge(n, bi, bj, bw, np.ones(n, dtype=np.int64), max_size)
     bn = np.flatnonzero(big & active)
     sub = np.full(n, -1, dtype=np.int64)
     sub[bn] = roots[bn]
-    a_big = sp.csr_matrix(a.multiply(big[:, None]))
-    a_big.eliminate_zeros()
-    sub = _refine(a_big, bn, sub, max_size)
-    sub = _split_disconnected(a_big, bn, sub)
-    sub = _merge_groups(a_big, bn, sub, max_size)
+    sub = _refine(n, bi, bj, bw, bn, sub, max_size)
+    sub = _split_disconnected(n, bi, bj, bn, sub)
+    sub = _merge_groups(n, bi, bj, bw, bn, sub, max_size)
     labels[bn] = sub[bn]
     return labels
+
+
+def agglomerate(adj: sp.csr_matrix, active: NDArray[np.bool_], max_size: int) -> I64:
+    """:func:`agglomerate_edges` on a symmetric weighted adjacency ``adj [N, N]``."""
+    i, j, w = upper_edges(adj)
+    return agglomerate_edges(adj.shape[0], i, j, w, np.asarray(active, dtype=bool), max_size)
 
 
 SPLIT_METHODS: tuple[str, ...] = ("agglomerate", "louvain", "greedy")
@@ -438,3 +490,27 @@ def partition(
     if merge:
         labels = merge_small_cliques(adj, labels, max_size)
     return _relabel(labels)
+
+
+def partition_edges(
+    n: int,
+    edges: I64,
+    weights: F64,
+    active: NDArray[np.bool_],
+    max_size: int,
+    resolution: float = 1.0,
+    seed: int = 0,
+    method: str = "agglomerate",
+    merge: bool = True,
+    max_level: int | None = 1,
+) -> I64:
+    """:func:`partition` from the edge list ``edges [E, 2]`` (``i < j``, sorted, no duplicates) with
+    ``weights [E]`` of ``n`` nodes; the default method runs on the edge arrays directly (no matrix)."""
+    if method != "agglomerate" or max_size < 1:
+        adj = sp.csr_matrix((np.concatenate([weights, weights]),
+                             (np.concatenate([edges[:, 0], edges[:, 1]]), np.concatenate([edges[:, 1], edges[:, 0]]))),
+                            shape=(n, n))
+        return partition(adj, active, max_size, resolution, seed, method, merge, max_level)
+    act = np.asarray(active, dtype=bool)
+    return _relabel(agglomerate_edges(n, edges[:, 0].astype(np.int64), edges[:, 1].astype(np.int64),
+                                      np.asarray(weights, dtype=np.float64), act, max_size))

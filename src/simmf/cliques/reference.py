@@ -201,6 +201,27 @@ def _reference_propagation(act: list[int], P: np.ndarray, H: np.ndarray, V: np.n
     return traj, uvel
 
 
+def reference_neighbour_pairs(act: list[int], P: np.ndarray, uvel: dict[int, Pt], cfg: CliqueConfig,
+                              dt: float) -> set[tuple[int, int]] | None:
+    """The candidate pairs ``(i, j)``, ``i < j``, under ``cfg.max_neighbours = m``: at each step ``k``
+    of the distance horizon every agent sorts the others by squared distance between ``p + k dt u``
+    (ties by index) and keeps the first ``m``; a pair is a candidate when either kept the other at some
+    step. None when there is no cap (every pair is a candidate)."""
+    if cfg.max_neighbours is None:
+        return None
+    k0 = 0 if cfg.include_current_step else 1
+    out: set[tuple[int, int]] = set()
+    for k in range(k0, cfg.horizon_steps + 1):
+        pos = {i: (float(P[i, 0]) + (k * dt) * uvel[i][0], float(P[i, 1]) + (k * dt) * uvel[i][1]) for i in act}
+        for i in act:
+            xi, yi = pos[i]
+            ranked = sorted(((xi - pos[j][0]) * (xi - pos[j][0]) + (yi - pos[j][1]) * (yi - pos[j][1]), j)
+                            for j in act if j != i)
+            for _, j in ranked[: cfg.max_neighbours]:
+                out.add((min(i, j), max(i, j)))
+    return out
+
+
 def _reference_barrier_segments(vmap: VectorMap, cfg: CliqueConfig) -> list[tuple[Pt, Pt]]:
     """Every segment of the map's barrier-kind dividers."""
     segs: list[tuple[Pt, Pt]] = []
@@ -302,11 +323,14 @@ def reference_form_cliques_from_states(
                     if shapely.Polygon(cw.polygon).distance(geom) <= cfg.crosswalk_margin_m:
                         ped_lanes[i] |= cw_lanes[cidx]
     barrier_segs = _reference_barrier_segments(vmap, cfg) if use_bar and vmap is not None else []
+    candidates = reference_neighbour_pairs(act, P, uvel, cfg, dt)
 
     edges: list[tuple[int, int, float, float]] = []
     pruned: list[tuple[int, int, int, float]] = []
     for ai, i in enumerate(act):
         for j in act[ai + 1:]:
+            if candidates is not None and (i, j) not in candidates:
+                continue
             ti, tj = int(T[i]), int(T[j])
             d = min(math.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(traj[i], traj[j], strict=True))
             a_dist = _term(d, _table(d0m, ti, tj), cfg.alpha_cap)

@@ -1,6 +1,7 @@
 """Spatial indices of a :class:`~simmf.maps.VectorMap`, built once per map and reused.
 
-* lane segments in a KD-tree (scipy ``cKDTree`` on segment midpoints, with each segment's heading)
+* lane segments in a KD-tree (scipy ``cKDTree`` on the midpoints of segment pieces of at most
+  ``LANE_PIECE_M``, with each segment's heading)
   for heading-aware "which lane is this agent on" queries, exact with respect to the polyline;
 * the lane graph as a sparse matrix (successor edges weighted by lane length) for "lanes
   reachable within L metres";
@@ -29,6 +30,9 @@ if TYPE_CHECKING:
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
+
+#: Longest piece (m) of a lane segment in the search tree of :meth:`MapIndex.lane_of`.
+LANE_PIECE_M = 2.0
 
 
 def _angle_diff(a: F64, b: F64) -> F64:
@@ -64,10 +68,22 @@ class MapIndex:
         self.seg_heading: F64 = np.arctan2(d[:, 1], d[:, 0])
         self.seg_len: F64 = np.linalg.norm(d, axis=1)
         self.lane_length: F64 = lengths
-        self._max_half_seg = float(self.seg_len.max() / 2) if self.seg_len.size else 0.0
-        self._seg_tree = cKDTree(0.5 * (self.seg_a + self.seg_b)) if self.seg_len.size else None
 
     # ------------------------------------------------------------------ lanes
+    @functools.cached_property
+    def lane_pieces(self) -> tuple[cKDTree | None, I64, float]:
+        """KD-tree over the midpoints of the lane segments cut into pieces of at most
+        :data:`LANE_PIECE_M` (so a short search radius finds long segments too; None without lanes), the
+        segment of each piece ``[P]``, and the largest half piece length (m). Built on first use."""
+        if not self.seg_len.size:
+            return None, np.zeros(0, np.int64), 0.0
+        pieces = np.maximum(np.ceil(self.seg_len / LANE_PIECE_M), 1).astype(np.int64)
+        seg = np.repeat(np.arange(self.seg_len.size, dtype=np.int64), pieces)
+        first = np.repeat(np.cumsum(pieces) - pieces, pieces)
+        t = (np.arange(seg.size) - first + 0.5) / pieces[seg]
+        tree = cKDTree(self.seg_a[seg] + t[:, None] * (self.seg_b - self.seg_a)[seg])
+        return tree, seg, float((self.seg_len / pieces).max() / 2)
+
     def lane_of(
         self,
         xy: ArrayLike,
@@ -90,15 +106,18 @@ class MapIndex:
         lane = np.full(n, -1, dtype=np.int64)
         dist = np.full(n, np.inf)
         s_along = np.zeros(n)
-        if n == 0 or self._seg_tree is None:
+        tree, piece_seg, half_piece = self.lane_pieces
+        if n == 0 or tree is None:
             return lane, dist, s_along
         h = None if heading is None else np.asarray(heading, dtype=np.float64).reshape(-1)
-        hits = self._seg_tree.query_ball_point(p, r=max_dist_m + self._max_half_seg)
-        counts = np.fromiter((len(x) for x in hits), dtype=np.int64, count=n)
-        if counts.sum() == 0:
+        # every segment with a piece whose midpoint is within reach (a superset of the segments within
+        # max_dist_m: the exact test follows; a segment met by several pieces repeats, harmlessly), found
+        # by one dual-tree traversal in C
+        r = (max_dist_m + half_piece) * (1.0 + 1e-9) + 1e-6
+        hits = cKDTree(p).sparse_distance_matrix(tree, max_distance=r, output_type="ndarray")
+        if hits.size == 0:
             return lane, dist, s_along
-        q = np.repeat(np.arange(n), counts)
-        seg = np.fromiter((j for x in hits for j in x), dtype=np.int64, count=int(counts.sum()))
+        q, seg = hits["i"].astype(np.int64), piece_seg[hits["j"]]
         dd, u = project_to_segments(p[q], self.seg_a[seg], self.seg_b[seg])
         ok = dd <= max_dist_m
         cost = dd.copy()
