@@ -8,9 +8,11 @@ on opposite sides of ``AB``; touching counts). Candidates come from the map's ST
 segments of the barrier kinds only (built once per map and kind set, cached weakly), queried with the
 bounding boxes of all pairs at once (the envelopes of the pair segments, the cheapest geometries to
 build), so only the separators near a pair are tested, never all pairs x all lines. The exact test
-runs in two numpy passes over the (pair, segment) candidates: the four orientations, then the
-touching cases only for the few candidates with a zero orientation (the same formulas as
-:func:`~simmf.maps.geometry.segments_intersect`, so the answers are identical). The gate removes the
+runs in numpy passes over the (pair, segment) candidates: the sides of the separator's ends of the
+pair's line (most candidates stop there), the sides of the agents of the separator's line for the
+rest, and the touching cases only for the few candidates with a zero orientation or an agent inside
+the separator's box (the same formulas as :func:`~simmf.maps.geometry.segments_intersect`, so the
+answers are identical). The gate removes the
 distance term (see :mod:`simmf.cliques.combine`); a lane relation, being a path in the
 lane graph, is not cut by it.
 
@@ -22,7 +24,6 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Iterable
-from typing import Any
 
 import numpy as np
 import shapely
@@ -55,30 +56,60 @@ def barrier_segments(vmap: VectorMap, kinds: frozenset[DividerKind]) -> tuple[sh
     return hit
 
 
-def _crossing(p: F64, q: F64, a: F64, b: F64) -> NDArray[np.bool_]:
-    """:func:`~simmf.maps.geometry.segments_intersect` of ``p -> q`` and ``a -> b`` (``[K, 2]``): the
-    proper-crossing test for all, the touching tests only where an orientation is exactly zero (elsewhere
-    they are False), so the answer is the same, at a fraction of the work. The orientations are
-    :func:`~simmf.maps.geometry.orientation` written out on the coordinate columns (same operations)."""
-    px, py, qx, qy = p[:, 0], p[:, 1], q[:, 0], q[:, 1]
-    ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
-    dx, dy, ex, ey = qx - px, qy - py, bx - ax, by - ay
-    o1 = np.sign(dx * (ay - py) - dy * (ax - px))
-    o2 = np.sign(dx * (by - py) - dy * (bx - px))
-    o3 = np.sign(ex * (py - ay) - ey * (px - ax))
-    o4 = np.sign(ex * (qy - ay) - ey * (qx - ax))
-    o12, o34 = o1 * o2, o3 * o4
-    out = (o12 < 0) & (o34 < 0)
-    z = np.flatnonzero(o12 * o34 == 0)
+def near_separators(vmap: VectorMap | None, xy: F64, kinds: Iterable[DividerKind]) -> NDArray[np.bool_]:
+    """Points ``xy [N, 2]`` (m) that lie in (or within 1e-9 relative of) the bounding box of a divider
+    segment of ``kinds`` ``[N]``: the only ones that can *touch* a separator whose two ends lie strictly
+    on one side of the line through them (see :func:`_crossing`). A superset, from one STRtree query."""
+    out = np.zeros(xy.shape[0], dtype=bool)
+    kinds = frozenset(kinds)
+    if vmap is None or xy.shape[0] == 0 or not kinds or not vmap.dividers:
+        return out
+    tree, a, _ = barrier_segments(vmap, kinds)
+    if len(a) == 0:
+        return out
+    eps = 1e-9 * (1.0 + np.abs(xy).max(axis=1))
+    qi, _ = tree.query(shapely.box(xy[:, 0] - eps, xy[:, 1] - eps, xy[:, 0] + eps, xy[:, 1] + eps))
+    out[qi] = True
+    return out
+
+
+def _crossing(p: F64, q: F64, a: F64, b: F64, qi: I64, si: I64, maybe_touch: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """:func:`~simmf.maps.geometry.segments_intersect` of ``p[qi] -> q[qi]`` and ``a[si] -> b[si]`` (``[K]``
+    candidates), the same answer at a fraction of the work. First the sides of ``a`` and ``b`` of the line
+    through ``p, q`` (:func:`~simmf.maps.geometry.orientation` written out on the coordinate columns, same
+    operations): where they lie strictly on one side there is no proper crossing, and ``p -> q`` can only
+    touch ``a -> b`` with ``p`` or ``q`` inside the box of ``a -> b``: checked only where ``maybe_touch
+    [K]`` (:func:`near_separators`), and the full test runs only where it holds. For the others (``a``,
+    ``b`` on both sides or on the line) the sides of ``p`` and ``q`` of ``a -> b`` follow, and the touching
+    tests run only where an orientation is exactly zero (elsewhere they are False)."""
+    px, py, qx, qy = p[:, 0][qi], p[:, 1][qi], q[:, 0][qi], q[:, 1][qi]
+    ax, ay, bx, by = a[:, 0][si], a[:, 1][si], b[:, 0][si], b[:, 1][si]
+    dx, dy = qx - px, qy - py
+    o12 = np.sign(dx * (ay - py) - dy * (ax - px)) * np.sign(dx * (by - py) - dy * (bx - px))
+    out = np.zeros(qi.size, dtype=bool)
+    k = np.flatnonzero(o12 <= 0)
+    kpx, kpy, kqx, kqy, kax, kay = px[k], py[k], qx[k], qy[k], ax[k], ay[k]
+    ex, ey = bx[k] - kax, by[k] - kay
+    o34 = np.sign(ex * (kpy - kay) - ey * (kpx - kax)) * np.sign(ex * (kqy - kay) - ey * (kqx - kax))
+    out[k] = (o12[k] < 0) & (o34 < 0)
+    r = np.flatnonzero((o12 > 0) & maybe_touch)
+    lo_x, hi_x = np.minimum(ax[r], bx[r]), np.maximum(ax[r], bx[r])
+    lo_y, hi_y = np.minimum(ay[r], by[r]), np.maximum(ay[r], by[r])
+    inside = ((lo_x <= px[r]) & (px[r] <= hi_x) & (lo_y <= py[r]) & (py[r] <= hi_y)) | (
+        (lo_x <= qx[r]) & (qx[r] <= hi_x) & (lo_y <= qy[r]) & (qy[r] <= hi_y))
+    z = np.concatenate([k[o12[k] * o34 == 0], r[inside]])
     if z.size:
-        out[z] = segments_intersect(p[z], q[z], a[z], b[z])
+        out[z] = segments_intersect(p[qi[z]], q[qi[z]], a[si[z]], b[si[z]])
     return out
 
 
 def blocked_by_barrier(
-    vmap: VectorMap | None, p: F64, q: F64, kinds: Iterable[DividerKind]
+    vmap: VectorMap | None, p: F64, q: F64, kinds: Iterable[DividerKind],
+    near_p: NDArray[np.bool_] | None = None, near_q: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.bool_]:
-    """Whether the segment ``p -> q`` (``[M, 2]`` each, m) crosses a divider of ``kinds``. ``[M]`` bool."""
+    """Whether the segment ``p -> q`` (``[M, 2]`` each, m) crosses a divider of ``kinds``. ``[M]`` bool.
+    ``near_p``, ``near_q [M]``: :func:`near_separators` of ``p`` and ``q`` where already known (the
+    criterion computes it once per agent); None: computed here."""
     m = p.shape[0]
     out = np.zeros(m, dtype=bool)
     kinds = frozenset(kinds)
@@ -90,7 +121,9 @@ def blocked_by_barrier(
     qi, si = tree.query(shapely.linestrings(np.stack([p, q], axis=1)))  # by envelope: the pairs' boxes
     if qi.size == 0:
         return out
-    hit = _crossing(p[qi], q[qi], a[si], b[si])
+    near_p = near_separators(vmap, p, kinds) if near_p is None else near_p
+    near_q = near_separators(vmap, q, kinds) if near_q is None else near_q
+    hit = _crossing(p, q, a, b, qi, si, near_p[qi] | near_q[qi])
     out[qi[hit]] = True
     out &= (p != q).any(axis=1)
     return out
@@ -122,9 +155,14 @@ class BarrierCriterion(Criterion):
     switch = "use_barrier"
     needs_map = True
 
-    def evaluate(self, state: Any, snap: Snapshot, block: PairBlock) -> Verdict:
+    def prepare(self, snap: Snapshot) -> NDArray[np.bool_] | None:
+        """Per agent: whether it may touch a separator (:func:`near_separators`)."""
+        return None if snap.vmap is None else near_separators(snap.vmap, snap.p, snap.config.barrier_kinds)
+
+    def evaluate(self, state: NDArray[np.bool_] | None, snap: Snapshot, block: PairBlock) -> Verdict:
         g = np.ones(block.size, dtype=bool)
         sel = np.flatnonzero(block.a_dist > 0)
-        g[sel] = ~blocked_by_barrier(snap.vmap, snap.p[block.i[sel]], snap.p[block.j[sel]],
-                                     snap.config.barrier_kinds)
+        i, j = block.i[sel], block.j[sel]
+        g[sel] = ~blocked_by_barrier(snap.vmap, snap.p[i], snap.p[j], snap.config.barrier_kinds,
+                                     None if state is None else state[i], None if state is None else state[j])
         return Verdict(dist_gate=g)
