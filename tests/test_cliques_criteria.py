@@ -267,6 +267,35 @@ def test_barrier_kernel_against_brute_force() -> None:
     assert not blocked_by_barrier(vmap, p, q, frozenset()).any()
 
 
+def test_crossing_kernel_equals_segments_intersect_on_degenerate_grids() -> None:
+    """The phased kernel (sides of the separator first, touching tests only where they can hold) gives
+    segments_intersect's answers, on integer grids full of collinear and touching cases, whether the
+    touching hint is exact or all True, and with agents on separator vertices through the criterion's
+    per-agent hint."""
+    from simmf.cliques.barrier import _crossing, near_separators
+
+    rng = np.random.default_rng(12)
+    for _ in range(30):
+        p, q, a, b = (rng.integers(-3, 4, (3000, 2)).astype(float) for _ in range(4))
+        idx = np.arange(3000)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        inside = (((lo <= p) & (p <= hi)).all(axis=1)) | (((lo <= q) & (q <= hi)).all(axis=1))
+        want = segments_intersect(p, q, a, b)
+        assert _crossing(p, q, a, b, idx, idx, inside).tolist() == want.tolist()
+        assert _crossing(p, q, a, b, idx, idx, np.ones(3000, dtype=bool)).tolist() == want.tolist()
+    vmap = VectorMap("grid", dividers=tuple(Divider(f"d{k}", DividerKind.CURB, rng.integers(0, 6, (3, 2)).astype(float))
+                                            for k in range(8)))
+    xy = rng.integers(0, 6, (60, 2)).astype(float)
+    near = near_separators(vmap, xy, BARRIER_KINDS_DEFAULT)
+    i, j = np.triu_indices(60, 1)
+    got = blocked_by_barrier(vmap, xy[i], xy[j], BARRIER_KINDS_DEFAULT, near[i], near[j])
+    assert got.tolist() == blocked_by_barrier(vmap, xy[i], xy[j], BARRIER_KINDS_DEFAULT).tolist()
+    segs = [(d.polyline[k], d.polyline[k + 1]) for d in vmap.dividers for k in range(2)]
+    a, b = np.array([s[0] for s in segs]), np.array([s[1] for s in segs])
+    brute = segments_intersect(xy[i][:, None], xy[j][:, None], a[None], b[None]).any(axis=1)
+    assert got.tolist() == (brute & (xy[i] != xy[j]).any(axis=1)).tolist() and near.any()
+
+
 # ---------------------------------------------------------------------------------------- lanes
 def merge_rows() -> list[tuple[int, float, float, float, float]]:
     s = 5.0 / math.sqrt(2.0)
