@@ -67,7 +67,9 @@ def eth_ucy_variants(results: Path) -> str:
     splits = sorted({r.split for r in recs}, key=lambda s: (s == "average", s))
     rows = []
     for method, modes in sorted({(r.method, r.modes) for r in recs}):
-        label = f"{method} ({modes.replace('_', '-')} modes)" if modes != "single" else method
+        steps = sorted({r.train_steps for r in select(recs, method=method, modes=modes) if r.train_steps})
+        trained = f", {'/'.join(str(x) for x in steps)} steps" if steps else ""
+        label = f"{method} ({modes.replace('_', '-')} modes{trained})" if modes != "single" else method
         rows.append((label, {"method": method, "modes": modes}))
     cols = [(f"{s} minADE_20", {"split": s, "metric": "min_ade_20"}) for s in splits]
     cols += [(f"{s} minFDE_20", {"split": s, "metric": "min_fde_20"}) for s in splits]

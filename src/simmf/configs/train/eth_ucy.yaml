@@ -30,6 +30,7 @@ clique_overrides:
   horizon_steps: 13
   max_clique_size: 5
   distance_radius: {VV: 20.0, VP: 5.0, VC: 10.0, PP: 4.0, PC: 4.0, CC: 5.0}   # ScePT peds: PP 4 m
+  max_neighbours: null   # every pair within reach, as ScePT's adjacency (and the recorded calibration runs)
 data:
   train_split: train
   val_split: val
