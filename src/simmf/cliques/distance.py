@@ -134,6 +134,9 @@ def neighbour_pairs(xy: F64, u: F64, radius_per_agent: F64, dt: float, k0: int, 
     if n < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     m = min(int(max_neighbours), n - 1)
+    if m == n - 1:  # every agent keeps every other one: all pairs, no search
+        i, j = np.triu_indices(n, 1)
+        return i.astype(np.int64), j.astype(np.int64)
     top = float(np.hypot(u[:, 0], u[:, 1]).max())
     bound = float(radius_per_agent.max()) + 2.0 * (k1 - k0) * dt * top + 1.0
     steps = np.arange(k0, k1 + 1)
