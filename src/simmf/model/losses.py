@@ -91,6 +91,13 @@ def cvar_weights(prob: Tensor, loss: Tensor, gamma: float) -> Tensor:
     return torch.zeros_like(w_sorted).scatter(-1, order, w_sorted)
 
 
+def fit_most_probable_only(loss: Tensor, score: Tensor) -> Tensor:
+    """``loss [..., B]`` with the gradient kept only for each row's most probable mode (argmax of
+    ``score [..., B]``); the other modes' losses still count, detached (ScePT late in training)."""
+    top = torch.nn.functional.one_hot(score.argmax(-1), loss.shape[-1]).to(torch.bool)
+    return torch.where(top, loss, loss.detach())
+
+
 def tracking_loss(traj: Tensor, ref: Tensor, mode_valid: Tensor) -> Tensor:
     """ScePT's tracking term: mean distance (m) between each rollout ``traj [A, B, T, 2]`` and its guide
     waypoints ``ref [A, B, T, 2]``, averaged over steps, the valid modes ``mode_valid [A, B]`` and agents.

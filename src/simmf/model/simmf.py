@@ -698,8 +698,7 @@ class SIMMF(nn.Module):
                 w = L.cvar_weights(w, torch.where(dec.valid, clique_loss, torch.full_like(clique_loss, float("inf"))),
                                    min(max(gamma, 1e-6), 1.0))
                 if gamma >= lc.cvar_argmax_from:  # ScePT: late in training only the most probable mode is fitted
-                    top = F.one_hot(dec.score_q.argmax(-1), b).to(torch.bool)
-                    clique_loss = torch.where(top, clique_loss, clique_loss.detach())
+                    clique_loss = L.fit_most_probable_only(clique_loss, dec.score_q)
             matching = (w * clique_loss).sum() / n_fut
         if lc.wta_weight > 0:  # winner-takes-all over the decoded joint hypotheses of each clique
             best_c = torch.where(dec.valid, clique_loss, torch.full_like(clique_loss, float("inf"))).min(-1).values
@@ -759,8 +758,7 @@ class SIMMF(nn.Module):
         inf = torch.full_like(per_mode, float("inf"))
         wa = L.cvar_weights(w[clique_of], torch.where(valid_a, per_mode, inf), min(max(gamma, 1e-6), 1.0))
         if gamma >= lc.cvar_argmax_from:
-            top = F.one_hot(score_q.argmax(-1), per_mode.shape[1]).to(torch.bool)[clique_of]
-            per_mode = torch.where(top, per_mode, per_mode.detach())
+            per_mode = L.fit_most_probable_only(per_mode, score_q[clique_of])
         per_mode = torch.where(valid_a, per_mode, torch.zeros_like(per_mode))
         return (wa * per_mode * has_fut[:, None].to(per_mode.dtype)).sum()
 
