@@ -189,3 +189,36 @@ def test_rollout_of_the_decoded_latents_reproduces_the_beam_decode(preset: str) 
     torch.testing.assert_close(again[ok], dec.traj[ok], atol=1e-5, rtol=1e-5)
     assert dec.prior_entropy.shape == (b.num_cliques, m.config.num_latent_steps)  # type: ignore[attr-defined]
     assert (dec.prior_entropy >= -1e-6).all()
+
+
+def test_best_mode_ranking_is_the_cross_entropy_of_the_lowest_loss_valid_mode() -> None:
+    score = torch.tensor([[0.0, 1.0, 2.0, 5.0], [0.3, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]], requires_grad=True)
+    loss = torch.tensor([[2.0, 0.5, 1.0, 0.1], [1.0, 2.0, 3.0, 0.0], [1.0, 2.0, 0.0, 0.0]])
+    valid = torch.tensor([[True, True, True, False], [True, True, True, True], [True, False, False, False]])
+    ce = L.best_mode_ranking(score, loss, valid)
+    # row 0: mode 3 is invalid, so the best is mode 1 over the three valid modes
+    want0 = -(1.0 - torch.logsumexp(torch.tensor([0.0, 1.0, 2.0]), 0))
+    want1 = -(0.0 - torch.logsumexp(torch.tensor([0.3, -1.0, 0.0, 0.0]), 0))
+    torch.testing.assert_close(ce.detach(), torch.stack([want0, want1, torch.tensor(0.0)]))
+    ce.sum().backward()
+    assert score.grad is not None
+    assert score.grad[0, 1] < 0 and score.grad[1, 3] < 0  # gradient descent raises the best mode
+    assert score.grad[0, 3] == 0 and (score.grad[2] == 0).all()  # invalid modes and lone modes: nothing
+
+
+def test_ranking_loss_is_off_by_default_and_trains_prior_and_posterior_when_on() -> None:
+    m = SIMMF(tiny_config("scept"))
+    batch = _batch(m)
+    torch.manual_seed(0)
+    assert float(m.loss(batch)["ranking"]) == 0.0
+    import dataclasses
+
+    cfg = m.config
+    on = SIMMF(dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, ranking_weight=1.0)))
+    on.load_state_dict(m.state_dict())
+    torch.manual_seed(0)
+    out = on.loss(batch)
+    assert float(out["ranking"]) > 0
+    out["ranking"].backward()
+    for net in (on.prior, on.posterior):
+        assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())

@@ -224,7 +224,15 @@ class LossConfig:
     what makes each agent's latent categories specialise). ``matching_norm``: ``"ade"`` (mean L2 over valid steps, m) or
     ScePT's ``"frobenius"`` (``||error||_F`` over steps and x/y). With the policy's guide on, each mode's
     loss adds ``reference(step) * ||guide - future||`` and the total adds ``tracking_weight`` times the mean
-    distance between the rollout and its guide (m)."""
+    distance between the rollout and its guide (m).
+
+    ``ranking_weight`` (not in ScePT; 0 turns it off) adds the cross-entropy of the prior's and the
+    posterior's distributions over the decoded joint modes towards each clique's lowest-loss mode
+    (:func:`simmf.model.losses.best_mode_ranking`), averaged over the cliques with a future (summed
+    over the batch, as ScePT's KL, it outweighs the matching term in the shared encoder and the decoded
+    modes lose coverage: zara1 best of 20 FDE 0.72 m against 0.62 m at step 250). Without
+    it, CVaR matching leaves the latent distributions free once the best mode has mass ``gamma``, and
+    the potentials stay a constant bias: the prior ranks the modes the same way for every agent."""
 
     trajectory_weight: float = 1.0
     wta_weight: float = 0.0
@@ -248,6 +256,7 @@ class LossConfig:
         default_factory=lambda: ScheduleConfig("exponential", start=0.3, end=0.2, rate=0.997)
     )
     tracking_weight: float = 1.0
+    ranking_weight: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -388,6 +397,7 @@ def validate(cfg: ModelConfig) -> None:
     _require(lo.collision_alpha > 0, "loss.collision_alpha", "must be > 0")
     _require(0.0 <= lo.wta_weight <= 1.0, "loss.wta_weight", f"must be in [0, 1], got {lo.wta_weight}")
     _require(lo.matching in ("weighted", "cvar"), "loss.matching", f"must be 'weighted' or 'cvar', got {lo.matching!r}")
+    _require(lo.ranking_weight >= 0, "loss.ranking_weight", f"must be >= 0, got {lo.ranking_weight}")
     _require(lo.cvar_scope in ("clique", "agent"), "loss.cvar_scope",
              f"must be 'clique' or 'agent', got {lo.cvar_scope!r}")
     _require(lo.matching_norm in ("ade", "frobenius"), "loss.matching_norm",

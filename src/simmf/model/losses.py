@@ -13,7 +13,10 @@
 * **collision**: ``sigmoid(-alpha (d_ij - margin))`` on the signed distance ``d_ij`` (m) between every
   ordered pair of predicted agents of a clique at every step (agents approximated by three discs
   along their length), weighted by the (detached) posterior mode weights, summed over pairs,
-  averaged over steps and agents: the scene-consistency penalty.
+  averaged over steps and agents: the scene-consistency penalty;
+* **ranking** (``LossConfig.ranking_weight``): the cross-entropy of the prior's and the posterior's
+  distributions over the decoded joint modes towards each clique's lowest-loss mode
+  (:func:`best_mode_ranking`), averaged over the cliques with a future.
 """
 
 from __future__ import annotations
@@ -96,6 +99,18 @@ def fit_most_probable_only(loss: Tensor, score: Tensor) -> Tensor:
     ``score [..., B]``); the other modes' losses still count, detached (ScePT late in training)."""
     top = torch.nn.functional.one_hot(score.argmax(-1), loss.shape[-1]).to(torch.bool)
     return torch.where(top, loss, loss.detach())
+
+
+def best_mode_ranking(score: Tensor, loss: Tensor, valid: Tensor) -> Tensor:
+    """Cross-entropy ``-log softmax(score)[b*]`` of each row's lowest-loss valid mode ``b*`` over its valid
+    modes: ``score [..., B]`` (log-probabilities of the decoded modes, unnormalised), ``loss [..., B]``
+    (the target order only; no gradient), ``valid [..., B]`` -> ``[...]``; 0 for rows with fewer than two
+    valid modes. Trains a distribution over the decoded modes to rank the mode that fits best first."""
+    neg = torch.finfo(score.dtype).min
+    logp = torch.log_softmax(torch.where(valid, score, torch.full_like(score, neg)), -1)
+    best = torch.where(valid, loss.detach(), torch.full_like(loss, float("inf"))).argmin(-1, keepdim=True)
+    ce = -logp.gather(-1, best)[..., 0]
+    return torch.where(valid.sum(-1) >= 2, ce, torch.zeros_like(ce))
 
 
 def tracking_loss(traj: Tensor, ref: Tensor, mode_valid: Tensor) -> Tensor:

@@ -727,10 +727,16 @@ class SIMMF(nn.Module):
             sdist = L.signed_distance(pw[pi], thw[pi], sz[pi][:, None, None], pw[pj], thw[pj], sz[pj][:, None, None])
             pen = L.collision_penalty(sdist, lc.collision_alpha, lc.collision_margin_m).mean(-1)  # [Pu, B]
             collision = (w.detach()[dec.pair_clique[upair]] * pen).sum() / max(a_t, 1)
+        ranking = ade.new_zeros(())
+        if lc.ranking_weight > 0:  # prior and posterior rank each clique's best decoded joint mode first
+            fit_c = ade.new_zeros(c).index_add(0, dec.clique_of, has_fut.to(ade.dtype)) > 0
+            ce = (L.best_mode_ranking(dec.score_p, clique_loss, dec.valid)
+                  + L.best_mode_ranking(dec.score_q, clique_loss, dec.valid)) * fit_c.to(ade.dtype)
+            ranking = ce.sum() / fit_c.sum().clamp(min=1)  # per clique, on the scale of the matching term
         kl_w = lc.kl.value(step)
         col_w = lc.collision.value(step)
         total = (lc.trajectory_weight * matching + lc.heading_weight * heading + kl_w * kl_term + col_w * collision
-                 + lc.tracking_weight * tracking)
+                 + lc.tracking_weight * tracking + lc.ranking_weight * ranking)
         with torch.no_grad():
             best = torch.where(dec.valid[dec.clique_of], ade, torch.full_like(ade, float("inf"))).min(-1).values
             min_ade = (best * has_fut).sum() / n_fut
@@ -741,6 +747,7 @@ class SIMMF(nn.Module):
             "kl": kl,
             "collision": collision,
             "tracking": tracking,
+            "ranking": ranking,
             "kl_weight": ade.new_tensor(kl_w),
             "reference_weight": ade.new_tensor(ref_w),
             "cvar_gamma": ade.new_tensor(gamma),
