@@ -263,6 +263,11 @@ def test_diagnose_latents_cli_on_a_small_trained_model(trained: Path, dataset: P
     assert all(v >= 0.0 for v in d["kl_per_step"])
     assert d["all"]["agents"] == d["agents"] == sum(t["agents"] for t in d["by_type"].values())
     assert d["all"]["endpoint_spread_median_m"] >= 0 and len(d["all"]["flip_shift_median_m_per_step"]) == s_len
+    fde = d["all"]["best_of_n_fde_m"]
+    assert set(fde) == {"prior", "random", "posterior"} and d["all"]["best_of_n_fde_agents"] > 0
+    assert all(v is not None and v >= 0 for v in fde.values())
+    assert 1.0 <= d["all"]["distinct_own_latents_top_n_mean"] <= 3.0  # --modes 3
+    assert "taken by: prior" in r.output
     assert (tmp_path / "modes.png").stat().st_size > 0
 
 

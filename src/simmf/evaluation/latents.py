@@ -10,7 +10,12 @@ For every sampled (scene, timestep), with the model's own clique former:
   of its ``N`` most probable joint modes (m); collapsed modes give ~0;
 * **flip shift per latent step**: per agent and latent step ``s``, the mean distance (m) that the
   agent's final position moves when only its own latent at step ``s`` of the most probable sequence is
-  changed to each other category (all else fixed; :meth:`~simmf.model.simmf.SIMMF.rollout_latents`).
+  changed to each other category (all else fixed; :meth:`~simmf.model.simmf.SIMMF.rollout_latents`);
+* **does the prior rank its modes?** per agent, the best final displacement (m) among the ``N`` joint
+  modes taken three ways: the ``N`` most probable by the prior (what prediction returns), ``N`` uniformly
+  random ones, and the ``N`` most probable by the posterior (which sees the future); and the number of
+  distinct own latent sequences among an agent's top-``N`` joint modes (a prior that is a constant bias
+  picks the same pattern for every clique, and each agent sees few of its own categories).
 
 Medians and means are reported per agent type. :func:`example_modes` returns one agent's modes for a
 picture (:func:`simmf.viz.predictions.plot_agent_modes`).
@@ -29,7 +34,7 @@ from tqdm import tqdm
 from simmf.cliques.config import CliqueConfig
 from simmf.cliques.former import CliqueFormer
 from simmf.model.batch import CliqueBatch, build_clique_batch
-from simmf.model.simmf import SIMMF
+from simmf.model.simmf import SIMMF, Decoded
 from simmf.scene.types import AgentType
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.training.data import SampleIndex
@@ -56,6 +61,16 @@ def _batch_numbers(model: SIMMF, batch: CliqueBatch, num_modes: int) -> dict[str
     x, e = model.encode(batch)
     dec = model._decode(batch, x, e, num_modes, 0, train=False)
     train_dec = model._decode(batch, x, e, num_modes, 0, train=True)
+    rand_dec = model._decode(batch, x, e, 0, num_modes, train=False)  # N uniformly random joint modes
+    post_dec = model._decode(batch, x, e, num_modes, 0, train=True, rank_by="posterior")
+    t_idx = dec.targets
+    end_ok = batch.fut_mask[t_idx][:, -1]
+    end = batch.fut[t_idx][:, -1, :2]  # [A_t, 2] agent frame
+
+    def best_of(d: Decoded, valid: torch.Tensor) -> np.ndarray:
+        err = torch.linalg.vector_norm(d.traj[:, :, -1, :2] - end[:, None], dim=-1)
+        err = torch.where(valid[d.clique_of], err, torch.full_like(err, float("inf"))).min(1).values
+        return torch.where(end_ok & torch.isfinite(err), err, torch.full_like(err, float("nan"))).cpu().numpy()
     sizes = (batch.members >= 0).sum(1).clamp(min=1).to(dec.prior_entropy.dtype)
     order = torch.argsort(dec.score_p, dim=1, descending=True, stable=True)[:, :num_modes]  # [C, N]
     ok = torch.isfinite(dec.score_p.gather(1, order))
@@ -71,11 +86,18 @@ def _batch_numbers(model: SIMMF, batch: CliqueBatch, num_modes: int) -> dict[str
     base = model.rollout_latents(batch, top[:, None])[:, 0, -1, :2]  # [A_t, 2]
     flips = model.rollout_latents(batch, _flip_hypotheses(top, k))[:, :, -1, :2]  # [A_t, n (K-1) S, 2]
     moved = torch.linalg.vector_norm(flips - base[:, None], dim=-1).reshape(-1, n, k - 1, s_len)
-    own = moved[torch.arange(moved.shape[0]), sl].mean(1)  # [A_t, S]: own flips, mean over alternatives
+    own_flip = moved[torch.arange(moved.shape[0]), sl].mean(1)  # [A_t, S]: own flips, mean over alternatives
+    own = dec.zseq[cl, :, :, sl]  # [A_t, B, S]: each agent's own latent sequence in every joint mode
+    top_own = torch.gather(own, 1, order[cl][..., None].expand(-1, -1, own.shape[-1]))
+    distinct = np.array([len({tuple(r) for r in top_own[i][ok_a[i]].tolist()}) for i in range(top_own.shape[0])])
     return {
         "types": batch.types[dec.targets].cpu().numpy(),
+        "fde_prior": best_of(dec, torch.isfinite(dec.score_p)),
+        "fde_random": best_of(rand_dec, torch.isfinite(rand_dec.score_p)),
+        "fde_posterior": best_of(post_dec, post_dec.valid),
+        "distinct_own": distinct,
         "spread": spread.cpu().numpy(),
-        "flip_shift": own.cpu().numpy(),
+        "flip_shift": own_flip.cpu().numpy(),
         "valid_modes": ok_a.sum(1).cpu().numpy(),
         "entropy": (dec.prior_entropy / sizes[:, None]).cpu().numpy(),  # [C, S] per agent
         "kl": train_dec.kl_steps.cpu().numpy(),  # [C, S]
@@ -115,8 +137,12 @@ def diagnose_latents(model: SIMMF, ds: DatasetDir, split: str, clique_config: Cl
     cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
     def summary(sel: np.ndarray) -> dict[str, Any]:
+        fde = {r: cat[f"fde_{r}"][sel] for r in ("prior", "random", "posterior")}
         return {
             "agents": int(sel.sum()),
+            "best_of_n_fde_m": {r: float(np.nanmean(v)) if np.isfinite(v).any() else None for r, v in fde.items()},
+            "best_of_n_fde_agents": int(np.isfinite(fde["prior"]).sum()),
+            "distinct_own_latents_top_n_mean": float(np.mean(cat["distinct_own"][sel])),
             "endpoint_spread_median_m": float(np.median(cat["spread"][sel])),
             "endpoint_spread_mean_m": float(np.mean(cat["spread"][sel])),
             "flip_shift_median_m_per_step": [float(v) for v in np.median(cat["flip_shift"][sel], axis=0)],
@@ -149,7 +175,14 @@ def diagnostics_table(d: dict[str, Any]) -> str:
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     spread = ", ".join(f"{t} {r['endpoint_spread_median_m']:.2f} m ({r['agents']} agents)"
                        for t, r in [*d["by_type"].items(), ("all", d["all"])])
-    return "\n".join(lines) + f"\n\nTop-{d['num_modes']} endpoint spread (median): {spread}."
+    a = d["all"]
+    n = d["num_modes"]
+    fde = a["best_of_n_fde_m"]
+    ranked = ", ".join(f"{r} {v:.3f} m" if v is not None else f"{r} n/a" for r, v in fde.items())
+    return ("\n".join(lines) + f"\n\nTop-{n} endpoint spread (median): {spread}.\n\n"
+            f"Best-of-{n} final displacement ({a['best_of_n_fde_agents']} agents with a final future step), the "
+            f"{n} modes taken by: {ranked} (the prior ranks its modes only if it beats random). Distinct own "
+            f"latent sequences among an agent's top-{n} joint modes: {a['distinct_own_latents_top_n_mean']:.2f}.")
 
 
 def example_modes(model: SIMMF, ds: DatasetDir, split: str, clique_config: CliqueConfig, num_modes: int = 5,

@@ -293,8 +293,12 @@ class SIMMF(nn.Module):
 
     # ------------------------------------------------------------------ decoding
     def _decode(self, batch: CliqueBatch, x_all: Tensor, e_edges: Tensor, width: int, num_random: int,
-                train: bool) -> Decoded:
+                train: bool, rank_by: str | None = None) -> Decoded:
+        """Beam decode of ``width`` ranked (+ ``num_random`` random) joint hypotheses per clique; with
+        ``train`` the posterior tables are built too and ``rank_by`` (``"prior"`` / ``"posterior"``; default
+        ``latent.train_rank``) says which ranks the beam (prediction always ranks by the prior)."""
         cfg = self.config
+        rank_by = cfg.latent.train_rank if rank_by is None else rank_by
         dev = x_all.device
         k = cfg.latent.num_categories
         t_len, seg_len, n_seg = cfg.time.horizon_steps, cfg.steps_per_latent, cfg.num_latent_steps
@@ -366,7 +370,7 @@ class SIMMF(nn.Module):
             cum_q = None
             if lq_all is not None and score_q is not None:
                 cum_q = (score_q[:, :, None] + lq_all).reshape(c, m * qmax)
-            rank = cum_q if cum_q is not None and cfg.latent.train_rank == "posterior" else cum_p
+            rank = cum_q if cum_q is not None and rank_by == "posterior" else cum_p
             prefix = zseq.reshape(c, m, -1)
 
             z_of = functools.partial(self._candidate_z, digit_pow=digit_pow, k=k, nmax=nmax, gibbs=gibbs)
