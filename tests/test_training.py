@@ -268,6 +268,7 @@ def test_diagnose_latents_cli_on_a_small_trained_model(trained: Path, dataset: P
     assert all(v is not None and v >= 0 for v in fde.values())
     assert 1.0 <= d["all"]["distinct_own_latents_top_n_mean"] <= 3.0  # --modes 3
     assert "taken by: prior" in r.output
+    assert d["encoding_std_across_agents"] > 0 and d["encoding_abs_mean"] > 0
     assert (tmp_path / "modes.png").stat().st_size > 0
 
 

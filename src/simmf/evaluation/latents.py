@@ -11,6 +11,9 @@ For every sampled (scene, timestep), with the model's own clique former:
 * **flip shift per latent step**: per agent and latent step ``s``, the mean distance (m) that the
   agent's final position moves when only its own latent at step ``s`` of the most probable sequence is
   changed to each other category (all else fixed; :meth:`~simmf.model.simmf.SIMMF.rollout_latents`);
+* **encoding spread**: the standard deviation across agents of each dimension of the agents' static
+  encodings (what the potentials and the decoder condition on), averaged over dimensions, and their mean
+  absolute value: near-constant encodings leave the prior nothing to rank modes by;
 * **does the prior rank its modes?** per agent, the best final displacement (m) among the ``N`` joint
   modes taken three ways: the ``N`` most probable by the prior (what prediction returns), ``N`` uniformly
   random ones, and the ``N`` most probable by the posterior (which sees the future); and the number of
@@ -96,6 +99,7 @@ def _batch_numbers(model: SIMMF, batch: CliqueBatch, num_modes: int) -> dict[str
         "fde_random": best_of(rand_dec, torch.isfinite(rand_dec.score_p)),
         "fde_posterior": best_of(post_dec, post_dec.valid),
         "distinct_own": distinct,
+        "encoding": x[t_idx].cpu().numpy(),  # [A_t, Dx] what the potentials (and the decoder) condition on
         "spread": spread.cpu().numpy(),
         "flip_shift": own_flip.cpu().numpy(),
         "valid_modes": ok_a.sum(1).cpu().numpy(),
@@ -158,6 +162,8 @@ def diagnose_latents(model: SIMMF, ds: DatasetDir, split: str, clique_config: Cl
         "prior_entropy_per_step": [float(v) for v in cat["entropy"].mean(0)],
         "kl_per_step": [float(v) for v in cat["kl"].mean(0)],
         "by_type": by_type, "all": summary(np.ones(cat["types"].size, dtype=bool)),
+        "encoding_std_across_agents": float(cat["encoding"].std(0).mean()),
+        "encoding_abs_mean": float(np.abs(cat["encoding"]).mean()),
     }
     return out
 
@@ -182,7 +188,9 @@ def diagnostics_table(d: dict[str, Any]) -> str:
     return ("\n".join(lines) + f"\n\nTop-{n} endpoint spread (median): {spread}.\n\n"
             f"Best-of-{n} final displacement ({a['best_of_n_fde_agents']} agents with a final future step), the "
             f"{n} modes taken by: {ranked} (the prior ranks its modes only if it beats random). Distinct own "
-            f"latent sequences among an agent's top-{n} joint modes: {a['distinct_own_latents_top_n_mean']:.2f}.")
+            f"latent sequences among an agent's top-{n} joint modes: {a['distinct_own_latents_top_n_mean']:.2f}. "
+            f"Encodings: std across agents {d['encoding_std_across_agents']:.4f}, mean |value| "
+            f"{d['encoding_abs_mean']:.4f}.")
 
 
 def example_modes(model: SIMMF, ds: DatasetDir, split: str, clique_config: CliqueConfig, num_modes: int = 5,
