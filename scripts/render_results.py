@@ -12,6 +12,7 @@ from ``benchmarks/results/*.json``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import re
 import sys
@@ -76,22 +77,37 @@ def eth_ucy_variants(results: Path) -> str:
     return render_table(recs, rows, cols)
 
 
-def eth_ucy_cvar_scope(results: Path) -> str:
-    """The scept preset with the CVaR re-weighting taken per clique (the run before ``loss.cvar_scope``,
-    ``results/diagnostics/eth_ucy_scept_clique_cvar.json``) and per agent (ScePT's, the current preset)."""
-    now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
-    before = read_records(results / "diagnostics" / "eth_ucy_scept_clique_cvar.json")
-    recs = [*before, *now]
-    lines = ["| split | CVaR taken per | N = 1 minADE / minFDE | N = 5 | N = 20 | steps |", "|---|---|---|---|---|---|"]
+def _before_after(recs: list[Record], column: str, rows: tuple[tuple[str, str], ...]) -> str:
+    """One row per split and ``(label, method)`` of ``rows``: best of 1 / 5 / 20 (joint modes) and steps."""
+    lines = [f"| split | {column} | N = 1 minADE / minFDE | N = 5 | N = 20 | steps |", "|---|---|---|---|---|---|"]
     for split in SCEPT_ORIGINAL_ETH_UCY:
-        for label, method in (("clique (before)", "scept_clique_cvar"), ("agent (ScePT's)", "scept")):
-            where = {"split": split, "method": method, "modes": "joint"}
+        for label, method in rows:
+            where: dict[str, object] = {"split": split, "method": method, "modes": "joint"}
             one = _one(recs, metric="min_ade_1", **where)
             if one is None:
                 continue
             lines.append(f"| {split} | {label} | " + " | ".join(_pair(recs, n, where) for n in (1, 5, 20))
                          + f" | {one.train_steps} |")
     return "\n".join(lines)
+
+
+def eth_ucy_cvar_scope(results: Path) -> str:
+    """The scept preset with the CVaR re-weighting taken per clique (the run before ``loss.cvar_scope``,
+    ``results/diagnostics/eth_ucy_scept_clique_cvar.json``) and per agent (ScePT's, the current preset)."""
+    recs = [*read_records(results / "diagnostics" / "eth_ucy_scept_clique_cvar.json"),
+            *[r for r in read_records(results / "eth_ucy.json") if not r.curve]]
+    return _before_after(recs, "CVaR taken per", (("clique (before)", "scept_clique_cvar"),
+                                                  ("agent (ScePT's)", "scept")))
+
+
+def eth_ucy_ranking(results: Path) -> str:
+    """The scept preset (ScePT's loss, ``results/eth_ucy.json``) and the same with the mode-ranking
+    cross-entropy (``loss.ranking_weight: 1``, ``results/diagnostics/eth_ucy_scept_ranking.json``)."""
+    now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
+    ranked = [r for r in read_records(results / "diagnostics" / "eth_ucy_scept_ranking.json") if not r.curve]
+    recs = [*now, *[dataclasses.replace(r, method="scept_ranking") for r in ranked if r.method == "scept"]]
+    return _before_after(recs, "loss", (("ScePT's (the preset)", "scept"),
+                                        ("+ mode ranking, `loss.ranking_weight=1`", "scept_ranking")))
 
 
 def eth_ucy_same_steps(results: Path) -> str:
@@ -189,6 +205,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_calibration_notes": eth_ucy_calibration_notes,
     "eth_ucy_same_steps": eth_ucy_same_steps,
     "eth_ucy_cvar_scope": eth_ucy_cvar_scope,
+    "eth_ucy_ranking": eth_ucy_ranking,
     "demo_notes": demo_notes,
     "eth_ucy_calibration": eth_ucy_calibration,
     "eth_ucy_variants": eth_ucy_variants,
