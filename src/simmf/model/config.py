@@ -230,9 +230,10 @@ class LossConfig:
     posterior's distributions over the decoded joint modes towards each clique's lowest-loss mode
     (:func:`simmf.model.losses.best_mode_ranking`), averaged over the cliques with a future (summed
     over the batch, as ScePT's KL, it outweighs the matching term in the shared encoder and the decoded
-    modes lose coverage: zara1 best of 20 FDE 0.72 m against 0.62 m at step 250). Without
-    it, CVaR matching leaves the latent distributions free once the best mode has mass ``gamma``, and
-    the potentials stay a constant bias: the prior ranks the modes the same way for every agent."""
+    modes lose coverage: zara1 best of 20 FDE 0.72 m against 0.62 m at step 250). Without it, CVaR
+    matching leaves the latent distributions free once the best mode has mass ``gamma``. On ETH/UCY it
+    makes the most probable mode a better single guess but leaves the potentials nearly independent of
+    the agents (the README's calibration section), so no preset turns it on."""
 
     trajectory_weight: float = 1.0
     wta_weight: float = 0.0

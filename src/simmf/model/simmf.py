@@ -668,8 +668,9 @@ class SIMMF(nn.Module):
         """Training loss for ``batch`` at training ``step`` (drives the annealing schedules).
 
         Returns ``total`` and its components ``matching`` (m), ``heading`` (rad), ``kl`` (nats), ``tracking`` (m),
-        ``collision`` and the applied weights ``kl_weight``, ``collision_weight``, plus the detached
-        diagnostic ``min_ade`` (m, best decoded mode per agent)."""
+        ``collision``, ``ranking`` (nats; 0 unless ``loss.ranking_weight``) and the applied weights
+        ``kl_weight``, ``collision_weight``, plus the detached diagnostic ``min_ade`` (m, best decoded mode per
+        agent)."""
         if batch.num_cliques == 0:
             raise ValueError("loss: the batch has no cliques to predict")
         cfg = self.config
