@@ -110,6 +110,46 @@ def eth_ucy_ranking(results: Path) -> str:
                                         ("+ mode ranking, `loss.ranking_weight=1`", "scept_ranking")))
 
 
+def _compare_seeded(arms: tuple[tuple[str, list[Record]], tuple[str, list[Record]]]) -> str:
+    """Two arms (label, joint-mode records of one method trained with several seeds) side by side: mean ± std
+    of best of 1 / 5 / 20, then a verdict per metric: an arm is better only when the gap exceeds the two
+    stds added, else "within noise"."""
+    (la, ra), (lb, rb) = arms
+    lines = ["| split | arm | steps | seeds | N = 1 minADE / minFDE | N = 5 | N = 20 |",
+             "|---|---|---|---|---|---|---|"]
+    splits = sorted({r.split for r in [*ra, *rb]}, key=lambda sp: (sp != "zara1", sp))
+    verdicts = []
+    for split in splits:
+        for label, recs in arms:
+            one = _one(recs, split=split, metric="min_fde_20")
+            if one is not None:
+                lines.append(f"| {split} | {label} | {one.train_steps} | {len(one.seeds)} | "
+                             + " | ".join(_pair(recs, n, {"split": split}) for n in (1, 5, 20)) + " |")
+        for n in (1, 5, 20):
+            for metric in (f"min_ade_{n}", f"min_fde_{n}"):
+                a, b = _one(ra, split=split, metric=metric), _one(rb, split=split, metric=metric)
+                if a is None or b is None:
+                    continue
+                gap, spread = a.value - b.value, a.std + b.std
+                word = (f"{la} better" if gap < 0 else f"{lb} better") if abs(gap) > spread else "within noise"
+                verdicts.append(f"{split} {metric}: {word} ({gap:+.3f} m; stds {a.std:.3f} + {b.std:.3f})")
+    return "\n".join(lines) + "\n\n" + "; ".join(verdicts) + "."
+
+
+def eth_ucy_dropout(results: Path) -> str:
+    """The scept preset with the ranking loss, 200 steps on zara1, 3 seeds, with its encoding dropout (0.25,
+    ScePT's) and without (``results/diagnostics/eth_ucy_scept_dropout_{0.25,0}.json``)."""
+    arms: list[tuple[str, list[Record]]] = []
+    for label, name in (("dropout 0.25", "0.25"), ("dropout 0", "0")):
+        path = results / "diagnostics" / f"eth_ucy_scept_dropout_{name}.json"
+        recs = [r for r in read_records(path) if r.modes == "joint" and not r.curve and r.method == "scept"] \
+            if path.is_file() else []
+        arms.append((label, recs))
+    if not all(r for _, r in arms):
+        return "- Not run yet."
+    return _compare_seeded((arms[0], arms[1]))
+
+
 def eth_ucy_same_steps(results: Path) -> str:
     """Every model variant's kept checkpoints at the steps that more than one variant reached (joint modes,
     seed 0): a same-data, same-steps comparison (one seed, so a difference is not yet a claim)."""
@@ -206,6 +246,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_same_steps": eth_ucy_same_steps,
     "eth_ucy_cvar_scope": eth_ucy_cvar_scope,
     "eth_ucy_ranking": eth_ucy_ranking,
+    "eth_ucy_dropout": eth_ucy_dropout,
     "demo_notes": demo_notes,
     "eth_ucy_calibration": eth_ucy_calibration,
     "eth_ucy_variants": eth_ucy_variants,
