@@ -241,7 +241,70 @@ def demo_notes(results: Path) -> str:
     return "\n".join(lines)
 
 
+#: the real-data ablation benchmarks: results file -> (last horizon of their FDE@T, the variants in table order)
+DATASET_TABLES: dict[str, str] = {"interaction": "3s", "nuscenes_mini": "4s"}
+_VARIANT_ORDER = ("simmf", "scept", "wo_S", "wo_A", "wo_T", "wo_B", "wo_O", "wo_D", "cv", "ctrv",
+                  "constant_velocity")
+
+
+def dataset_table(results: Path, name: str) -> str:
+    """A real-data benchmark's headline metrics per variant and baseline (mean ± std over the seeds)."""
+    path = results / f"{name}.json"
+    recs = read_records(path) if path.is_file() else []
+    if not recs:
+        return f"- Not run yet (no `results/{name}.json`)."
+    last = DATASET_TABLES[name]
+    methods = sorted({r.method for r in recs},
+                     key=lambda m: _VARIANT_ORDER.index(m) if m in _VARIANT_ORDER else len(_VARIANT_ORDER))
+    rows = [(f"**{m}**" if m in ("simmf", "scept") else m, {"method": m}) for m in methods]
+    horizons = [h for h in ("1s", "2s", "3s", "4s") if select(recs, metric=f"fde3@{h}")]
+    cols = [(c, {"metric": m}) for c, m in (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"),
+                                            ("minADE_5", "min_ade_5"), ("minFDE_5", "min_fde_5"),
+                                            ("minFDE_10", "min_fde_10"))]
+    cols += [(f"FDE@{h} (best of 3)", {"metric": f"fde3@{h}"}) for h in horizons]
+    cols += [("collision rate", {"metric": "collision_rate"})]
+    table = render_table(recs, rows, cols)
+    trained = [r for r in recs if r.train_steps and r.metric == f"fde3@{last}"]
+    seeds = max(len(r.seeds) for r in trained) if trained else 1
+    walls = "; ".join(f"{r.method} {r.train_wall_s / 60:.0f} min" for r in trained if r.train_wall_s)
+    some = trained[0] if trained else recs[0]
+    return (f"{table}\n\n*Split `{some.split}`; {some.scored_agents:,} scored agents; {seeds} training seed"
+            f"{'s (mean ± sample std)' if seeds > 1 else ' (no spread: no claim)'}; "
+            f"{some.train_steps} optimisation steps per variant and seed, {some.threads} CPU thread(s); mean "
+            f"training wall time per seed (under the load of parallel runs): {walls}; command: "
+            f"`{some.command}`; {some.date}.*")
+
+
+def dataset_notes(results: Path, name: str) -> str:
+    """simmf against each other variant at the last horizon, and the SIMMF-claims issue's INTERACTION target
+    (FDE at the last horizon ≤ 0.9 × scept's, collision rate ≤ scept's)."""
+    path = results / f"{name}.json"
+    recs = read_records(path) if path.is_file() else []
+    if not recs:
+        return f"- Not run yet (no `results/{name}.json`)."
+    last = DATASET_TABLES[name]
+    metric = f"fde3@{last}"
+    ours = _one(recs, method="simmf", metric=metric)
+    lines = []
+    for other in ("scept", "wo_S", "wo_A", "wo_T"):
+        theirs = _one(recs, method=other, metric=metric)
+        if ours is not None and theirs is not None:
+            lines.append(f"- **FDE@{last} (best of 3), simmf against {other}**: {_gap(ours, theirs)}.")
+    sc = _one(recs, method="scept", metric=metric)
+    if ours is not None and sc is not None:
+        ok = "met" if ours.value <= 0.9 * sc.value else "not met"
+        lines.append(f"- **Target simmf ≤ 0.9 × scept at FDE@{last}**: {ok} (ratio {ours.value / sc.value:.2f}).")
+    c_o, c_s = _one(recs, method="simmf", metric="collision_rate"), _one(recs, method="scept", metric="collision_rate")
+    if c_o is not None and c_s is not None:
+        lines.append(f"- **Collision rate, simmf against scept**: {_gap(c_o, c_s).replace(' m,', ',')}.")
+    return "\n".join(lines)
+
+
 RENDERERS: dict[str, Callable[[Path], str]] = {
+    "interaction": lambda r: dataset_table(r, "interaction"),
+    "interaction_notes": lambda r: dataset_notes(r, "interaction"),
+    "nuscenes_mini": lambda r: dataset_table(r, "nuscenes_mini"),
+    "nuscenes_mini_notes": lambda r: dataset_notes(r, "nuscenes_mini"),
     "eth_ucy_calibration_notes": eth_ucy_calibration_notes,
     "eth_ucy_same_steps": eth_ucy_same_steps,
     "eth_ucy_cvar_scope": eth_ucy_cvar_scope,

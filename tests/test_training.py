@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -176,6 +177,27 @@ def test_export_is_smaller_and_predicts_the_same(trained: Path, tmp_path: Path, 
     a = Predictor.from_checkpoint(src, num_modes=2).predict(sc, 8)
     b = Predictor.from_checkpoint(dst, num_modes=2).predict(sc, 8)
     np.testing.assert_allclose(a.trajectories, b.trajectories)
+    # the copy records its training data's adapter, so it still says so away from the data
+    assert read_checkpoint(src)["simmf"]["dataset"] == "synthetic"
+    assert Predictor.from_checkpoint(dst).dataset == "synthetic"
+    relabelled = export_checkpoint(dst, tmp_path / "relabelled.ckpt", dataset="interaction")
+    assert Predictor.from_checkpoint(relabelled).dataset == "interaction"
+
+
+def test_compatibility_warnings_name_the_recorded_dataset_dt_and_types() -> None:
+    from simmf.compat import compatibility_warnings
+    from simmf.sources.synthetic import generate_scene
+
+    p = Predictor.pretrained(num_modes=2)
+    sc = generate_scene(3, SyntheticConfig(layout="intersection"))
+    assert p.dataset == "synthetic"
+    assert compatibility_warnings(p.model.config, p.train_config, sc, p.dataset) == []
+    other = dataclasses.replace(sc, source="interaction")
+    (w,) = compatibility_warnings(p.model.config, p.train_config, other, p.dataset)
+    assert "'synthetic'" in w and "'interaction'" in w
+    ped = Predictor.pretrained("eth_ucy", num_modes=2)  # pedestrians only, 0.4 s
+    ws = compatibility_warnings(ped.model.config, ped.train_config, sc, ped.dataset)
+    assert len(ws) == 3 and "dt 0.5 s differs" in ws[1] and "VEHICLE" in ws[2], ws
 
 
 def test_cli_user_errors_are_one_line(tmp_path: Path) -> None:

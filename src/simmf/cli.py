@@ -221,11 +221,14 @@ def train(
 def export(
     checkpoint: Annotated[Path, typer.Argument(help="training checkpoint")],
     out: Annotated[Path, typer.Argument(help="weights-only checkpoint to write")],
+    dataset: Annotated[str | None, typer.Option(help="adapter name of the training data to record (default: "
+                                                     "from the checkpoint or its data.root manifest)")] = None,
 ) -> None:
-    """Strip a training checkpoint to what the Predictor needs (weights + configs + versions)."""
+    """Strip a training checkpoint to what the Predictor needs (weights + configs + versions + the
+    training dataset's name)."""
     from simmf.training.train import export_checkpoint
 
-    p = export_checkpoint(checkpoint, out)
+    p = export_checkpoint(checkpoint, out, dataset)
     typer.echo(f"wrote {p} ({p.stat().st_size / 1e6:.2f} MB)")
 
 
@@ -407,7 +410,9 @@ def demo(
 @user_errors
 def predict(
     scene: Annotated[str, typer.Argument(help="scene .npz file, dataset directory, or synthetic:<layout>:<seed>")],
-    checkpoint: Annotated[Path | None, typer.Option(help="checkpoint (default: the bundled model)")] = None,
+    checkpoint: Annotated[Path | None, typer.Option(help="checkpoint (default: a bundled model, --pretrained)")] = None,
+    pretrained: Annotated[str, typer.Option(help="bundled model when no --checkpoint: synthetic, eth_ucy, "
+                                                 "interaction, nuscenes_mini (docs/models/)")] = "synthetic",
     t: Annotated[int | None, typer.Option(help="current timestep (default: middle of the scene)")] = None,
     modes: Annotated[int, typer.Option(help="modes per clique")] = 5,
     out: Annotated[Path, typer.Option(help="picture of the predictions")] = Path("prediction.png"),
@@ -431,8 +436,8 @@ def predict(
                    f"scene {index} (choose with --split / --index)", err=True)
     _require_positive(modes=modes)
     sc = resolve_scene(scene, split, index)
-    p = Predictor.from_checkpoint(checkpoint, modes) if checkpoint else Predictor.pretrained("synthetic", modes)
-    for w in compatibility_warnings(p.model.config, p.train_config, sc, bundled=checkpoint is None):
+    p = Predictor.from_checkpoint(checkpoint, modes) if checkpoint else Predictor.pretrained(pretrained, modes)
+    for w in compatibility_warnings(p.model.config, p.train_config, sc, p.dataset):
         typer.echo(f"simmf: warning: {w}", err=True)
     tt = sc.num_timesteps // 2 if t is None else t
     if not 0 <= tt < sc.num_timesteps:

@@ -8,47 +8,40 @@ model's time grid with :meth:`Scene.resample`, keeping the chosen "current" time
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from simmf.scene.scene import Scene
 from simmf.scene.types import AgentType
+from simmf.training.checkpoint import dataset_source
 from simmf.training.config import TrainConfig
 
 
-def training_dataset(train_config: TrainConfig | None, bundled: bool = False) -> str | None:
+def training_dataset(train_config: TrainConfig | None, recorded: str | None = None) -> str | None:
     """The adapter name (``manifest["source"]``) of the dataset a checkpoint was trained on, when known:
-    the manifest under ``data.root`` if it is readable; ``"synthetic"`` for the bundled model."""
-    if bundled:
-        return "synthetic"
-    root = train_config.data.root if train_config is not None else ""
-    if root:
-        try:
-            src = json.loads((Path(root) / "manifest.json").read_text()).get("source")
-            return str(src) if src else None
-        except (OSError, ValueError):
-            return None
-    return None
+    the name the checkpoint ``recorded`` (``Predictor.dataset``), else the manifest under ``data.root`` if
+    it is readable here."""
+    if recorded:
+        return recorded
+    return dataset_source(train_config.data.root if train_config is not None else None)
 
 
 def compatibility_warnings(model_config: Any, train_config: TrainConfig | None, scene: Scene,
-                           bundled: bool = False) -> list[str]:
+                           dataset: str | None = None) -> list[str]:
     """One sentence per mismatch between a checkpoint (``model_config``: its :class:`ModelConfig`,
-    ``train_config``: the :class:`TrainConfig` saved with it) and ``scene``."""
+    ``train_config``: the :class:`TrainConfig` saved with it, ``dataset``: the training dataset it
+    recorded) and ``scene``."""
     out: list[str] = []
-    trained = training_dataset(train_config, bundled)
+    trained = training_dataset(train_config, dataset)
     if trained is None:
         root = train_config.data.root if train_config is not None else None
         out.append(f"the checkpoint does not record its training dataset (data.root "
                    f"{root!r} is not readable here); it may not fit "
                    f"{scene.source!r} scenes")
     elif trained != scene.source:
-        what = "the bundled synthetic-world model" if bundled else f"a model trained on {trained!r}"
-        out.append(f"{what} is predicting a {scene.source!r} scene: expect poor forecasts (train on this "
-                   f"dataset for real use)")
+        out.append(f"a model trained on {trained!r} is predicting a {scene.source!r} scene: expect poor "
+                   f"forecasts (train on this dataset for real use)")
     dt = float(model_config.time.dt)
     if abs(dt - scene.dt) > 1e-9:
         out.append(f"scene dt {scene.dt:g} s differs from the model's {dt:g} s: the scene is resampled "

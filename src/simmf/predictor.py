@@ -25,7 +25,7 @@ from simmf.model.batch import build_clique_batch
 from simmf.model.inference import forecast
 from simmf.model.simmf import SIMMF
 from simmf.scene.scene import Scene
-from simmf.training.checkpoint import load_checkpoint
+from simmf.training.checkpoint import load_checkpoint_with_metadata
 from simmf.training.config import TrainConfig
 
 
@@ -67,16 +67,19 @@ class OnlinePrediction:
 
 
 #: name -> weights-only checkpoint under ``simmf/resources`` (model cards: ``docs/models/<name>.md``)
-PRETRAINED: dict[str, str] = {"synthetic": "synthetic_simmf.ckpt", "eth_ucy": "eth_ucy_scept.ckpt"}
+PRETRAINED: dict[str, str] = {"synthetic": "synthetic_simmf.ckpt", "eth_ucy": "eth_ucy_scept.ckpt",
+                              "interaction": "interaction_simmf.ckpt", "nuscenes_mini": "nuscenes_mini_simmf.ckpt"}
 
 
 class Predictor:
     """A model plus its clique former, ready for repeated low-latency calls."""
 
     def __init__(self, model: SIMMF, clique_config: CliqueConfig, num_modes: int = 10,
-                 device: str | torch.device = "cpu", train_config: TrainConfig | None = None) -> None:
+                 device: str | torch.device = "cpu", train_config: TrainConfig | None = None,
+                 dataset: str | None = None) -> None:
         self.model = model.to(device).eval()
         self.train_config = train_config  # what the model was trained with, when it came from a checkpoint
+        self.dataset = dataset  # the training dataset's adapter name, when the checkpoint recorded it
         self.former = CliqueFormer(clique_config)
         self.num_modes = num_modes
         self.device = torch.device(device)
@@ -85,14 +88,18 @@ class Predictor:
     def from_checkpoint(cls, path: str | os.PathLike[str], num_modes: int = 10,
                         device: str | torch.device = "cpu") -> Predictor:
         """Load a training checkpoint (clear error when truncated or of another version)."""
-        model, tc = load_checkpoint(path)
-        return cls(model, tc.clique_config(), num_modes, device, tc)
+        model, tc, meta = load_checkpoint_with_metadata(path)
+        return cls(model, tc.clique_config(), num_modes, device, tc, meta.get("dataset"))
 
     @classmethod
     def pretrained(cls, name: str = "synthetic", num_modes: int = 10) -> Predictor:
         """A small model shipped inside the package, by name (see :data:`PRETRAINED` and the model cards in
-        ``docs/models/``): ``"synthetic"`` (simmf on the synthetic world, 2 Hz) or ``"eth_ucy"`` (the ``scept``
-        preset trained on the seven ETH/UCY files other than crowds_zara01, 2.5 Hz, pedestrians)."""
+        ``docs/models/``): ``"synthetic"`` (simmf on the synthetic world, 2 Hz), ``"eth_ucy"`` (the ``scept``
+        preset trained on the seven ETH/UCY files other than crowds_zara01, 2.5 Hz, pedestrians),
+        ``"interaction"`` (simmf on INTERACTION's four training locations, 2 Hz, 1 s observed, 3 s predicted)
+        or ``"nuscenes_mini"`` (simmf on nuScenes v1.0-mini's mini_train via ScenarioNet, 2 Hz, 4 s predicted).
+        :attr:`dataset` names the training data; :func:`simmf.compat.compatibility_warnings` says when a
+        scene does not fit."""
         from importlib.resources import files
 
         if name not in PRETRAINED:

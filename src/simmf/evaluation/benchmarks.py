@@ -457,7 +457,7 @@ def run_dataset_benchmark(name: str, root: str | Path, out: str | Path, variants
         f"({ev['protocol']['agents_by_type']}) in {ev['protocol']['samples']} samples.", "",
         f"Protocol: {bench.protocol}", "", headline_table(ev, bench), "",
         ablation_tables(ev), "",
-        "**Training** (same preset, data, seed and wall-clock budget for every variant)", "",
+        "**Training** (same preset, data, seed and number of optimisation steps for every variant)", "",
         markdown_table(trows, ["variant", "epochs", "steps", "wall time (s)"]), ""])
     atomic_write_bytes(out / f"{name}.md", lambda f: f.write(md.encode()))
     write_json(out / f"{name}.json", {"evaluation": {k: v for k, v in ev.items() if k != "examples"}, "meta": meta})

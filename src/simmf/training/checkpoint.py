@@ -4,6 +4,7 @@ or a checkpoint of another format version."""
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,10 +37,25 @@ class AtomicCheckpointIO(TorchCheckpointIO):
         os.replace(tmp, path)
 
 
-def checkpoint_metadata(train_config: dict[str, Any], model_config: dict[str, Any]) -> dict[str, Any]:
+def dataset_source(data_root: str | os.PathLike[str] | None) -> str | None:
+    """The adapter name (``manifest["source"]``, e.g. ``"interaction"``) of the preprocessed dataset
+    directory ``data_root``, or ``None`` when it has no readable manifest."""
+    if not data_root:
+        return None
+    try:
+        src = json.loads((Path(data_root) / "manifest.json").read_text()).get("source")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return str(src) if src else None
+
+
+def checkpoint_metadata(train_config: dict[str, Any], model_config: dict[str, Any],
+                        dataset: str | None = None) -> dict[str, Any]:
+    """The ``"simmf"`` entry of a checkpoint. ``dataset``: the adapter name of the training data (kept so
+    that a checkpoint moved away from its data still says what it was trained on)."""
     from simmf import __version__
 
-    return {
+    meta = {
         "format": CHECKPOINT_FORMAT,
         "format_version": CHECKPOINT_VERSION,
         "simmf_version": __version__,
@@ -47,6 +63,9 @@ def checkpoint_metadata(train_config: dict[str, Any], model_config: dict[str, An
         "train_config": train_config,
         "model_config": model_config,
     }
+    if dataset is not None:
+        meta["dataset"] = dataset
+    return meta
 
 
 def _one_line(e: BaseException) -> str:
@@ -111,6 +130,12 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[SIMMF, TrainConfig]:
     """``(SIMMF model in eval mode, its TrainConfig)`` from a training checkpoint: the model is built from
     the model config resolved at training time (stored beside the weights), the train config from the
     stored dict; :func:`read_checkpoint` for the raw checkpoint."""
+    model, train_config, _ = load_checkpoint_with_metadata(path)
+    return model, train_config
+
+
+def load_checkpoint_with_metadata(path: str | os.PathLike[str]) -> tuple[SIMMF, TrainConfig, dict[str, Any]]:
+    """:func:`load_checkpoint` plus the checkpoint's ``"simmf"`` metadata (versions, ``dataset``, ...)."""
     from simmf.config_io import ConfigError
     from simmf.model.config import from_dict
     from simmf.model.simmf import SIMMF
@@ -129,4 +154,4 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[SIMMF, TrainConfig]:
     except RuntimeError as e:
         raise CheckpointError(f"{path}: weights do not match the stored model config ({e})") from None
     model.eval()
-    return model, train_config
+    return model, train_config, meta

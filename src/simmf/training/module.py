@@ -16,7 +16,7 @@ from simmf.model.config import ModelConfig
 from simmf.model.frames import agent_to_world
 from simmf.model.inference import Forecast, forecast
 from simmf.model.simmf import SIMMF
-from simmf.training.checkpoint import checkpoint_metadata
+from simmf.training.checkpoint import checkpoint_metadata, dataset_source
 from simmf.training.config import TrainConfig
 
 #: Modes predicted in validation: ``simmf evaluate``'s default ``--modes``, so ``val/min_ade_5`` is the
@@ -94,4 +94,5 @@ class SIMMFModule(L.LightningModule):
         return [opt], scheds
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        checkpoint["simmf"] = checkpoint_metadata(self.train_cfg.to_dict(), self.model_cfg.to_dict())
+        checkpoint["simmf"] = checkpoint_metadata(self.train_cfg.to_dict(), self.model_cfg.to_dict(),
+                                                  dataset_source(self.train_cfg.data.root))

@@ -283,15 +283,23 @@ def refuse_changed_config(out: Path, cfg: TrainConfig) -> None:
                          f"use another --out, or delete {out} to start over")
 
 
-def export_checkpoint(src: str | Path, dst: str | Path) -> Path:
+def export_checkpoint(src: str | Path, dst: str | Path, dataset: str | None = None) -> Path:
     """Write a weights-only copy of a training checkpoint (no optimizer / loop state) atomically: what
-    :class:`~simmf.predictor.Predictor` needs, a third of the size."""
+    :class:`~simmf.predictor.Predictor` needs, a third of the size. The copy records the training dataset's
+    adapter name: ``dataset``, else the one the checkpoint holds, else the manifest under its ``data.root``
+    (read now, while the data is still there)."""
     import os
 
     import torch
 
+    from simmf.training.checkpoint import dataset_source
+
     ck = read_checkpoint(src)
-    slim = {"state_dict": ck["state_dict"], "simmf": ck["simmf"], "global_step": ck.get("global_step", 0),
+    meta = dict(ck["simmf"])
+    found = dataset or meta.get("dataset") or dataset_source(meta["train_config"].get("data", {}).get("root"))
+    if found:
+        meta["dataset"] = str(found)
+    slim = {"state_dict": ck["state_dict"], "simmf": meta, "global_step": ck.get("global_step", 0),
             "epoch": ck.get("epoch", 0)}
     dst = Path(dst)
     dst.parent.mkdir(parents=True, exist_ok=True)
