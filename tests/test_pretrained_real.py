@@ -58,6 +58,7 @@ def _best_of_n_vs_cv(p: Predictor, scenes: Iterator[Scene], every: int) -> tuple
 
 @pytest.mark.parametrize(("name", "dataset", "scenes", "every"), [
     ("interaction", "interaction", _interaction_test_scenes, 2),
+    ("nuscenes_mini", "scenarionet", _nuscenes_test_scenes, 1),
 ])
 def test_bundled_real_data_model_beats_constant_velocity_on_held_out_scenes(name: str, dataset: str, scenes,
                                                                               every: int) -> None:
