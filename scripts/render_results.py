@@ -276,8 +276,8 @@ def dataset_table(results: Path, name: str) -> str:
 
 
 def dataset_notes(results: Path, name: str) -> str:
-    """simmf against each other variant at the last horizon, and the SIMMF-claims issue's INTERACTION target
-    (FDE at the last horizon ≤ 0.9 × scept's, collision rate ≤ scept's)."""
+    """simmf against each other variant at the last horizon, the collision rate against scept's and, for
+    INTERACTION, the SIMMF-claims issue's target (FDE at the last horizon ≤ 0.9 × scept's)."""
     path = results / f"{name}.json"
     recs = read_records(path) if path.is_file() else []
     if not recs:
@@ -291,7 +291,7 @@ def dataset_notes(results: Path, name: str) -> str:
         if ours is not None and theirs is not None:
             lines.append(f"- **FDE@{last} (best of 3), simmf against {other}**: {_gap(ours, theirs)}.")
     sc = _one(recs, method="scept", metric=metric)
-    if ours is not None and sc is not None:
+    if name == "interaction" and ours is not None and sc is not None:
         ok = "met" if ours.value <= 0.9 * sc.value else "not met"
         lines.append(f"- **Target simmf ≤ 0.9 × scept at FDE@{last}**: {ok} (ratio {ours.value / sc.value:.2f}).")
     c_o, c_s = _one(recs, method="simmf", metric="collision_rate"), _one(recs, method="scept", metric="collision_rate")

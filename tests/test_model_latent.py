@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 import torch
 
 from simmf.model.latent import (
@@ -127,6 +128,60 @@ def test_select_beam_matches_greedy_reference() -> None:
             ref = greedy_reference(rank[gi].tolist(), seqs, width, h)
             got = [int(i) for i, o in zip(idx[gi], ok[gi], strict=True) if o]
             assert got == ref
+
+
+def coverage_reference(rank: list[float], seqs: list[tuple[int, ...]], width: int, slots: int) -> list[int]:
+    """Brute force: each pick is the valid candidate giving the most slots an own (per-step) sequence not
+    seen in the picks so far; ties to the higher rank."""
+    order = sorted((i for i in range(len(rank)) if rank[i] != float("-inf")), key=lambda i: -rank[i])
+    own = {i: [seqs[i][j::slots] for j in range(slots)] for i in order}
+    seen: list[set[tuple[int, ...]]] = [set() for _ in range(slots)]
+    taken: list[int] = []
+    for _ in range(width):
+        rest = [i for i in order if i not in taken]
+        if not rest:
+            break
+        best = max(rest, key=lambda i: (sum(own[i][j] not in seen[j] for j in range(slots)), -order.index(i)))
+        taken.append(best)
+        for j in range(slots):
+            seen[j].add(own[best][j])
+    return taken
+
+
+def test_coverage_selection_matches_brute_force_and_covers_each_agent() -> None:
+    from simmf.model.latent import select_beam_by
+
+    g = torch.Generator().manual_seed(3)
+    for trial in range(6):
+        groups, f, steps, slots, width = 3, 40, 1 + trial % 2, 3, 6
+        seqs_t = torch.randint(0, 4, (groups, f, steps * slots), generator=g)
+        rank = torch.randn(groups, f, generator=g)
+        if trial % 3 == 2:
+            rank[:, ::5] = float("-inf")
+
+        def seq_of(i: torch.Tensor, seqs_t: torch.Tensor = seqs_t) -> torch.Tensor:
+            return torch.gather(seqs_t, 1, i[..., None].expand(-1, -1, seqs_t.shape[-1]))
+
+        idx, ok = select_beam_by(rank, seq_of, width, 2, rule="coverage", pool_size=f, slots=slots)
+        for gi in range(groups):
+            seqs = [tuple(seqs_t[gi, c].tolist()) for c in range(f)]
+            got = [int(i) for i, o in zip(idx[gi], ok[gi], strict=True) if o]
+            assert got == coverage_reference(rank[gi].tolist(), seqs, width, slots)
+    # a near-uniform prior over a 3-agent clique with 4 categories: the Hamming rule's top 4 leave each agent
+    # 2 of its categories; coverage gives every agent all 4
+    cand = torch.tensor(list(itertools.product(range(4), repeat=3)))  # [64, 3]
+    rank = -(cand.float() * torch.tensor([1.0, 1.01, 1.02])).sum(1)[None] * 1e-3  # tiny, agent-independent bias
+    seqs_t = cand[None]
+
+    def seq_of3(i: torch.Tensor) -> torch.Tensor:
+        return seqs_t[0][i]
+
+    for rule, distinct in (("hamming", 2), ("coverage", 4)):
+        idx, ok = select_beam_by(rank, seq_of3, 4, 2, rule=rule, pool_size=64, slots=3)
+        picked = cand[idx[0]]
+        assert ok.all() and [len(set(picked[:, j].tolist())) for j in range(3)] == [distinct] * 3, (rule, picked)
+    with pytest.raises(ValueError, match="rule"):
+        select_beam_by(rank, seq_of3, 4, 2, rule="nms")
 
 
 def test_select_beam_diversity_and_padding() -> None:

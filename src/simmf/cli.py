@@ -325,6 +325,12 @@ def benchmark(
     learning_curve: Annotated[bool, typer.Option(help="eth-ucy: also score seed 0's kept step checkpoints")] = False,
     results: Annotated[Path | None, typer.Option(help="merge one record per number into this results JSON "
                                                       "(e.g. results/eth_ucy.json)")] = None,
+    mode_selection: Annotated[str | None, typer.Option(help="eth-ucy: inference joint-mode selection, hamming "
+                                                            "(ScePT's) or coverage (default: checkpoint's)")] = None,
+    selection_pool: Annotated[int | None, typer.Option(help="eth-ucy: best-ranked candidates the mode selection "
+                                                            "scans (default: the checkpoint's)")] = None,
+    decode_per_n: Annotated[bool, typer.Option(help="eth-ucy: decode N modes for each best-of-N, as ScePT's "
+                                                    "evaluation (default: rank the 20 decoded modes)")] = False,
     overrides: Annotated[list[str] | None, typer.Argument(help="train config overrides key=value")] = None,
 ) -> None:
     """Results on real data next to published numbers (trains, evaluates, writes markdown + JSON + plots)."""
@@ -340,7 +346,8 @@ def benchmark(
         res = run_eth_ucy(root, out / "eth_ucy", [s.strip() for s in scenes.split(",") if s.strip()],
                           var or ["simmf", "scept"], list(overrides or []), per_agent_modes=per_agent,
                           reuse_checkpoints=reuse_checkpoints, seeds=seeds, learning_curve=learning_curve,
-                          results=results, command=" ".join(["simmf", *sys.argv[1:]]))
+                          results=results, command=" ".join(["simmf", *sys.argv[1:]]), mode_selection=mode_selection,
+                          selection_pool=selection_pool, decode_per_n=decode_per_n)
     elif key in DATASET_BENCHMARKS:
         res = run_dataset_benchmark(key, root, out / key.replace("-", "_"), var or list(VARIANTS),
                                     list(overrides or []), eval_stride=eval_stride, seeds=seeds, results=results,

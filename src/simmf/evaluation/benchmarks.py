@@ -101,6 +101,8 @@ SCEPT_ORIGINAL_SCORED_AGENTS: dict[str, int] = {"zara1": 2356, "eth": 364}
 
 #: best-of-N values scored by the ETH/UCY benchmark (N = 20 is the protocol's headline).
 ETH_UCY_NUM_SAMPLES: tuple[int, ...] = (1, 5, 20)
+#: the best-of-N decoded on their own with ``decode_per_n`` (N = 1 is the first pick of any decode; 20 is the main one)
+_PER_N: tuple[int, ...] = (5,)
 
 
 def _threads() -> int:
@@ -159,7 +161,8 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
                 train_preset: str = "eth_ucy", progress: bool = True,
                 max_eval_samples: int | None = None, per_agent_modes: bool = True,
                 reuse_checkpoints: bool = False, seeds: int = 1, learning_curve: bool = False,
-                results: str | Path | None = None, command: str = "") -> dict[str, Any]:
+                results: str | Path | None = None, command: str = "", mode_selection: str | None = None,
+                selection_pool: int | None = None, decode_per_n: bool = False) -> dict[str, Any]:
     """Preprocess, train every variant with ``seeds`` seeds (0 .. seeds-1; the same data and number of
     optimisation steps for all), evaluate best of 1 / 5 / 20 for each leave-one-out scene; write
     ``out/eth_ucy.md`` / ``eth_ucy.json``, a full report per scene and, with ``results``, one record per
@@ -170,7 +173,13 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
     clique modes; the protocol's per-agent best-of-20 favours such marginal samples. ``reuse_checkpoints``
     evaluates finished runs found under ``out/train/<scene>/<variant>/seed<k>`` instead of training again.
     ``learning_curve`` also scores seed 0's kept step checkpoints (joint modes) for metric-vs-steps curves.
-    ``max_eval_samples`` (a random subset of test timesteps) is for smoke tests only."""
+    ``max_eval_samples`` (a random subset of test timesteps) is for smoke tests only.
+
+    Inference switches (no retraining; see :meth:`SIMMF.with_mode_selection`): ``mode_selection``
+    (``"hamming"``, ScePT's rule, or ``"coverage"``) and ``selection_pool`` (candidates scanned) override
+    the checkpoints' ``latent.eval_selection`` / ``eval_pool``; ``decode_per_n`` decodes ``N`` joint modes
+    for each best-of-``N`` (ScePT's evaluation repeats its run per ``N``) instead of ranking the 20 decoded
+    modes by probability and keeping the first ``N`` (best of 1 is the same either way)."""
     from simmf.evaluation.results import from_seeds, merge_records
     from simmf.sources.preprocess import preprocess
 
@@ -200,9 +209,13 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
                 ckpt, training[f"{v}#s{k}"] = _train_or_reuse(cfg, reuse_checkpoints)
                 timing[scene][f"{v}#s{k}"] = training[f"{v}#s{k}"]["wall_time_s"]
                 model, _ = load_checkpoint(ckpt)
+                if mode_selection is not None or selection_pool is not None:
+                    model.with_mode_selection(mode_selection or model.config.latent.eval_selection, selection_pool)
                 hist, horizon = model.config.time.history_frames, model.config.time.horizon_steps
                 joint = CliqueConfig.preset(clique_preset, **cfg.clique_overrides)
                 fcs.append(ModelForecaster(model, joint, 20, f"{v}#s{k}"))
+                if decode_per_n:
+                    fcs.extend(ModelForecaster(model, joint, n, f"{v}#s{k}@{n}") for n in _PER_N)
                 if per_agent_modes:
                     solo = CliqueConfig.preset(clique_preset, **(cfg.clique_overrides | {"max_clique_size": 1}))
                     fcs.append(ModelForecaster(model, solo, 20, f"{v}_per_agent#s{k}"))
@@ -226,8 +239,10 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
                           train_wall_s=_mean_or_none([t.get("wall_time_s") for t in tr]),
                           threads=tr[0].get("threads") if tr else None, date=date, command=command)
             for n in ETH_UCY_NUM_SAMPLES:
+                src = [f"{r}@{n}" if decode_per_n and n in _PER_N and f"{r}@{n}" in ev["results"] else r
+                       for r in runs]
                 for metric in (f"min_ade_{n}", f"min_fde_{n}"):
-                    records.append(from_seeds([ev["results"][r][metric] for r in runs], metric=metric, **fields))
+                    records.append(from_seeds([ev["results"][r][metric] for r in src], metric=metric, **fields))
         if learning_curve:
             curves[scene] = {}
             for v in variants:

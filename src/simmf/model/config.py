@@ -118,7 +118,11 @@ class LatentConfig:
     one for the whole horizon). Each latent step's joint over a clique is a factor graph (node +
     ordered-pair potentials). Cliques with ``num_categories ** n <= max_enumeration`` are enumerated
     exactly; larger ones use Gibbs sampling (``gibbs_chains`` parallel chains, ``gibbs_sweeps``
-    sweeps each). Mode selection keeps sequences at Hamming distance ``>= min_hamming``.
+    sweeps each). Mode selection keeps sequences at Hamming distance ``>= min_hamming`` (ScePT's rule).
+    At inference (not in training) ``eval_selection: "coverage"`` instead picks, greedily, the joint mode
+    that gives the most agents an own latent sequence none of the picked modes gave them (see
+    :func:`simmf.model.latent.select_beam_by`); ``eval_pool`` is how many best-ranked candidates the
+    selection scans (0: ``max(3 N, N + 8)``; ScePT scans every assignment).
     Training decodes ``train_modes`` ranked + ``train_random_modes`` random hypotheses; ``train_rank``
     ranks them by the ``"posterior"`` (default) or, like ScePT, the ``"prior"``.
 
@@ -136,6 +140,8 @@ class LatentConfig:
     gibbs_chains: int = 64
     gibbs_sweeps: int = 8
     min_hamming: int = 2
+    eval_selection: str = "hamming"
+    eval_pool: int = 0
     beam_width: int = 0
     train_modes: int = 8
     train_random_modes: int = 2
@@ -366,6 +372,8 @@ def validate(cfg: ModelConfig) -> None:
              "must allow at least a single agent (>= num_categories)")
     _require(la.gibbs_chains >= 1 and la.gibbs_sweeps >= 1, "latent.gibbs_chains", "chains and sweeps >= 1")
     _require(la.min_hamming >= 0, "latent.min_hamming", "must be >= 0")
+    _require(la.eval_selection in ("hamming", "coverage"), "latent.eval_selection", "must be 'hamming' or 'coverage'")
+    _require(la.eval_pool >= 0, "latent.eval_pool", "must be >= 0")
     _require(la.beam_width >= 0, "latent.beam_width", "must be >= 0 (0: the number of requested modes)")
     _require(la.train_modes >= 1, "latent.train_modes", "must be >= 1")
     _require(la.train_random_modes >= 0, "latent.train_random_modes", "must be >= 0")

@@ -201,24 +201,39 @@ def select_beam_by(
     min_hamming: int,
     num_random: int = 0,
     generator: torch.Generator | None = None,
+    rule: str = "hamming",
+    pool_size: int = 0,
+    slots: int = 0,
 ) -> tuple[Tensor, Tensor]:
     """Pick ``width`` (+ ``num_random``) of ``F`` candidates per group (no gradient).
 
     ``rank [G, F]`` total scores (``-inf``: invalid); ``seq_of(index [G, P]) -> [G, P, D]`` gives the
     full latent sequences (over all latent steps so far) of candidates, so that they are only built
-    for the best ``P = max(3 width, width + 8)``. Greedy: repeatedly take the best-ranked remaining
-    candidate whose Hamming distance to every taken one is ``>= min_hamming``; when none qualifies,
-    the best remaining one. Then ``num_random`` uniformly random remaining valid candidates.
+    for the best ``P = max(3 width, width + 8, pool_size)``. Greedy, by ``rule``:
+
+    * ``"hamming"`` (ScePT's): repeatedly take the best-ranked remaining candidate whose Hamming distance
+      to every taken one is ``>= min_hamming``; when none qualifies, the best remaining one;
+    * ``"coverage"``: repeatedly take the remaining candidate that gives the most clique slots an own
+      latent sequence that no taken candidate gave them (ties to the better rank). ``D`` must then be
+      ``steps * slots`` (step-major, :meth:`SIMMF._candidate_seq`'s layout) with ``slots`` given. With a
+      near-uniform prior the Hamming rule's top picks differ in one or two agents only, so each agent sees
+      few of its own categories; coverage hands every agent a new one with each pick while it can.
+
+    Then ``num_random`` uniformly random remaining valid candidates.
 
     Returns ``(index [G, width + num_random]`` into ``F``, ``ok [G, width + num_random]`` bool); a slot
     without a valid candidate repeats the first pick with ``ok = False``.
     """
+    if rule not in ("hamming", "coverage"):
+        raise ValueError(f"select_beam_by: rule must be 'hamming' or 'coverage', got {rule!r}")
     with torch.no_grad():
         g, f = rank.shape
-        dev = rank.device
-        pool = min(f, max(3 * width, width + 8))
+        pool = min(f, max(3 * width, width + 8, pool_size))
         top_s, top_i = torch.topk(rank, pool, dim=1)
         top_seq = seq_of(top_i)  # [G, pool, D]
+        if rule == "coverage":
+            picks, oks = _coverage_picks(top_seq, torch.isfinite(top_s), width, slots)
+            return _finish_selection(rank, top_i, picks, oks, num_random, generator)
         d = top_seq.shape[-1]
         # pairwise Hamming distances in the pool via one-hot agreement counts: D - <onehot_a, onehot_b>
         kk = int(top_seq.max()) + 1 if top_seq.numel() else 1
@@ -238,6 +253,40 @@ def select_beam_by(
             mind = np.where(ok[:, None], np.minimum(mind, ham_all[rows, pick]), mind)
             picks[:, w] = pick
             oks[:, w] = ok
+        return _finish_selection(rank, top_i, picks, oks, num_random, generator)
+
+
+def _coverage_picks(top_seq: Tensor, valid: Tensor, width: int, slots: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``"coverage"`` rule of :func:`select_beam_by` on a rank-ordered pool: ``top_seq [G, P, S * n]``
+    (``n = slots``), ``valid [G, P]`` -> ``(picks [G, width]`` pool positions, ``ok [G, width])``."""
+    g, p, d = top_seq.shape
+    if slots <= 0 or d % slots:
+        raise ValueError(f"coverage selection needs the clique slot count dividing the sequence length {d}, "
+                         f"got slots={slots}")
+    own = top_seq.reshape(g, p, d // slots, slots).cpu().numpy()  # [G, P, S, n]
+    avail = valid.cpu().numpy().copy()
+    fresh = np.ones((g, p, slots), dtype=bool)  # candidate's own sequence at a slot differs from every pick's
+    rows = np.arange(g)
+    picks = np.zeros((g, width), dtype=np.int64)
+    oks = np.zeros((g, width), dtype=bool)
+    for w in range(width):
+        gain = np.where(avail, fresh.sum(-1), -1)  # [G, P]; the pool is rank-ordered: argmax = best-ranked tie
+        pick = gain.argmax(1)
+        ok = avail[rows, pick]
+        avail[rows, pick] &= ~ok
+        same = (own == own[rows, pick][:, None]).all(2)  # [G, P, n]: same own sequence as the new pick
+        fresh &= ~(same & ok[:, None, None])
+        picks[:, w] = pick
+        oks[:, w] = ok
+    return picks, oks
+
+
+def _finish_selection(rank: Tensor, top_i: Tensor, picks: np.ndarray, oks: np.ndarray, num_random: int,
+                      generator: torch.Generator | None) -> tuple[Tensor, Tensor]:
+    """Pool positions -> candidate indices, then the ``num_random`` uniformly random extra candidates."""
+    with torch.no_grad():
+        g, f = rank.shape
+        dev = rank.device
         idx = torch.gather(top_i, 1, torch.as_tensor(picks, device=dev))
         okt = torch.as_tensor(oks, device=dev)
         if num_random > 0:

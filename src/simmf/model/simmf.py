@@ -60,7 +60,7 @@ from simmf.model import frames
 from simmf.model import losses as L
 from simmf.model.attention import GlobalAttention, relative_features, relative_geometry
 from simmf.model.batch import EDGE_FEATURES, CliqueBatch
-from simmf.model.config import ModelConfig
+from simmf.model.config import ModelConfig, validate
 from simmf.model.encoders import EdgeHistoryEncoder, FutureEncoder, MapEncoder, NodeHistoryEncoder
 from simmf.model.latent import (
     FactorPotentials,
@@ -245,6 +245,17 @@ class SIMMF(nn.Module):
         return out
 
     # ------------------------------------------------------------------ encoding
+    def with_mode_selection(self, rule: str, pool: int | None = None) -> SIMMF:
+        """Choose the inference-time joint-mode selection (``latent.eval_selection``: ``"hamming"``, ScePT's,
+        or ``"coverage"``; ``pool``: ``latent.eval_pool``) of this model in place and return it. Only which
+        modes are decoded at inference changes: no weight, and nothing of training."""
+        la = dataclasses.replace(self.config.latent, eval_selection=rule,
+                                 eval_pool=self.config.latent.eval_pool if pool is None else int(pool))
+        cfg = dataclasses.replace(self.config, latent=la)
+        validate(cfg)
+        self.config = cfg
+        return self
+
     def encode(self, batch: CliqueBatch) -> tuple[Tensor, Tensor]:
         """Static encodings ``x [A, Dx]`` of every batch agent and edge encodings ``[E, De]``."""
         types = batch.types
@@ -375,7 +386,9 @@ class SIMMF(nn.Module):
 
             z_of = functools.partial(self._candidate_z, digit_pow=digit_pow, k=k, nmax=nmax, gibbs=gibbs)
             seq_of = functools.partial(self._candidate_seq, prefix=prefix, qmax=qmax, z_of=z_of)
-            idx, ok = select_beam_by(rank.detach(), seq_of, width, cfg.latent.min_hamming, num_random, self.generator)
+            idx, ok = select_beam_by(rank.detach(), seq_of, width, cfg.latent.min_hamming, num_random, self.generator,
+                                     rule="hamming" if train else cfg.latent.eval_selection,
+                                     pool_size=0 if train else cfg.latent.eval_pool, slots=nmax)
             parent, qi = idx // qmax, idx % qmax
             neg = x.new_tensor(NEG_INF)
             new_p = torch.where(ok, cum_p.gather(1, idx), neg)
