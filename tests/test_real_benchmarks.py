@@ -131,3 +131,15 @@ def test_eth_ucy_benchmark_end_to_end_seeds_records_and_reuse(tmp_path: Path) ->
     assert r2["training"]["scept#s0"]["reused"] and r2["training"]["scept#s0"]["steps"] == 2  # not retrained
     assert set(r2["results"]) == {"scept#s0", "constant_velocity"}
     assert r2["results"]["scept#s0"]["min_ade_20"] == pytest.approx(r["scept#s0"]["min_ade_20"])
+    # inference switches on the same checkpoint: N = 5 decoded on its own, coverage selection; the records
+    # take best of 5 from the 5-mode decode and best of 1 / 20 from the 20-mode one
+    per_n = tmp_path / "per_n.json"
+    cov = run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=50"], progress=False,
+                      max_eval_samples=20, per_agent_modes=False, reuse_checkpoints=True, mode_selection="coverage",
+                      selection_pool=64, decode_per_n=True, results=per_n)["per_scene"]["hotel"]["results"]
+    assert set(cov) == {"scept#s0", "scept#s0@5", "constant_velocity"}
+    assert cov["scept#s0"]["min_ade_1"] == pytest.approx(r["scept#s0"]["min_ade_1"])  # the first pick is the same
+    recs5 = read_records(per_n)
+    for metric, src in (("min_ade_5", "scept#s0@5"), ("min_fde_20", "scept#s0"), ("min_ade_1", "scept#s0")):
+        (rec5,) = select(recs5, method="scept", modes="joint", metric=metric)
+        assert rec5.value == pytest.approx(cov[src][metric])
