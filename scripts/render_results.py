@@ -110,6 +110,26 @@ def eth_ucy_ranking(results: Path) -> str:
                                         ("+ mode ranking, `loss.ranking_weight=1`", "scept_ranking")))
 
 
+def eth_ucy_selection(results: Path) -> str:
+    """The calibrated scept checkpoints (no retraining) under three inference-time mode selections: the
+    benchmark's default (``results/eth_ucy.json``), ScePT's evaluation protocol (N decoded for each N,
+    Hamming rule over a 256-candidate pool) and the same with coverage selection
+    (``results/diagnostics/eth_ucy_selection_{hamming,coverage}.json``), next to the original ScePT."""
+    now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
+    recs = list(now)
+    rows = [("top N of 20 by probability, Hamming ≥ 2, pool 3N (the default)", "scept")]
+    for rule, label in (("hamming", "N decoded per N, Hamming ≥ 2, pool 256 (ScePT's protocol)"),
+                        ("coverage", "N decoded per N, coverage, pool 256")):
+        path = results / "diagnostics" / f"eth_ucy_selection_{rule}.json"
+        if path.is_file():
+            recs += [dataclasses.replace(r, method=f"scept_{rule}") for r in read_records(path) if r.method == "scept"]
+            rows.append((label, f"scept_{rule}"))
+    table = _before_after(recs, "mode selection at inference", tuple(rows))
+    orig = "; ".join(f"{sp}: " + ", ".join(f"N = {n} {v[0]:.3f} / {v[1]:.3f}" for n, v in o.items())
+                     for sp, o in SCEPT_ORIGINAL_ETH_UCY.items())
+    return f"{table}\n\nOriginal ScePT (same criterion-1 agents): {orig}."
+
+
 def _compare_seeded(arms: tuple[tuple[str, list[Record]], tuple[str, list[Record]]]) -> str:
     """Two arms (label, joint-mode records of one method trained with several seeds) side by side: mean ± std
     of best of 1 / 5 / 20, then a verdict per metric: an arm is better only when the gap exceeds the two
@@ -309,6 +329,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_same_steps": eth_ucy_same_steps,
     "eth_ucy_cvar_scope": eth_ucy_cvar_scope,
     "eth_ucy_ranking": eth_ucy_ranking,
+    "eth_ucy_selection": eth_ucy_selection,
     "eth_ucy_dropout": eth_ucy_dropout,
     "demo_notes": demo_notes,
     "eth_ucy_calibration": eth_ucy_calibration,
