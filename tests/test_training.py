@@ -184,6 +184,22 @@ def test_export_is_smaller_and_predicts_the_same(trained: Path, tmp_path: Path, 
     assert Predictor.from_checkpoint(relabelled).dataset == "interaction"
 
 
+def test_cli_evaluate_mode_selection_switch(trained: Path, dataset: Path, tmp_path: Path) -> None:
+    """--mode-selection changes only which joint modes are decoded: the most likely mode is the same."""
+    ck = str(trained / "checkpoints" / "last.ckpt")
+    got = {}
+    for rule in ("hamming", "coverage"):
+        r = runner.invoke(app, ["evaluate", "--checkpoint", ck, "--data", str(dataset), "--out", str(tmp_path / rule),
+                                "--max-samples", "3", "--pictures", "0", "--baselines", "", "--modes", "4",
+                                "--mode-selection", rule, "--selection-pool", "32"])
+        assert r.exit_code == 0, r.output
+        got[rule] = json.loads((tmp_path / rule / "metrics.json").read_text())["results"]["simmf"]
+    assert got["coverage"]["min_ade_1"] == pytest.approx(got["hamming"]["min_ade_1"])
+    r = runner.invoke(app, ["evaluate", "--checkpoint", ck, "--data", str(dataset), "--out", str(tmp_path / "x"),
+                            "--mode-selection", "nms"])
+    assert r.exit_code == 2 and "eval_selection" in r.output
+
+
 def test_compatibility_warnings_name_the_recorded_dataset_dt_and_types() -> None:
     from simmf.compat import compatibility_warnings
     from simmf.sources.synthetic import generate_scene

@@ -244,6 +244,9 @@ def evaluate(
     modes: Annotated[int, typer.Option(help="modes per clique (N)")] = 10,
     baselines: Annotated[str, typer.Option(help="comma list of kinematic baselines (cv, ctrv) or ''")] = "cv,ctrv",
     pictures: Annotated[int, typer.Option(help="scene pictures to draw")] = 3,
+    mode_selection: Annotated[str | None, typer.Option(help="joint-mode selection at inference: hamming (ScePT's) "
+                                                            "or coverage (default: each checkpoint's)")] = None,
+    selection_pool: Annotated[int | None, typer.Option(help="best-ranked candidates the selection scans")] = None,
 ) -> None:
     """Evaluate checkpoints and baselines: report.md + metrics.json + plots + scene pictures."""
     _require_positive(stride=stride, modes=modes, max_samples=max_samples)
@@ -258,6 +261,8 @@ def evaluate(
     hist = horizon = None
     for c in checkpoint:
         model, tc = load_checkpoint(c)
+        if mode_selection is not None or selection_pool is not None:
+            model.with_mode_selection(mode_selection or model.config.latent.eval_selection, selection_pool)
         name = tc.name
         if any(f.name == name for f in fcs):
             name = f"{name}_{len(fcs)}"
