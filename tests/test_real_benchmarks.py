@@ -72,6 +72,17 @@ def test_nuscenes_mini_splits_are_the_official_mini_scenes() -> None:
     assert not set(NUSCENES_MINI_BENCH_SPLITS["train"]) & set(NUSCENES_MINI_BENCH_SPLITS["val"])
 
 
+def test_per_n_decodes_replace_the_best_of_n_of_their_forecaster() -> None:
+    from simmf.evaluation.benchmarks import _Inference, _merge_per_n
+
+    res = {"a": {"min_ade_5": 1.0, "min_fde_5": 2.0, "min_ade_20": 0.5}, "a/5": {"min_ade_5": 0.8, "min_fde_5": 1.5},
+           "cv": {"min_ade_5": 3.0}}
+    _merge_per_n(res, _Inference())
+    assert "a/5" in res  # off: untouched
+    _merge_per_n(res, _Inference(decode_per_n=True))
+    assert res == {"a": {"min_ade_5": 0.8, "min_fde_5": 1.5, "min_ade_20": 0.5}, "cv": {"min_ade_5": 3.0}}
+
+
 def test_unknown_benchmark_is_a_clear_error(tmp_path: Path) -> None:
     r = CliRunner().invoke(app, ["benchmark", "waymo", "--root", str(tmp_path)])
     assert r.exit_code == 2
@@ -137,9 +148,9 @@ def test_eth_ucy_benchmark_end_to_end_seeds_records_and_reuse(tmp_path: Path) ->
     cov = run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=50"], progress=False,
                       max_eval_samples=20, per_agent_modes=False, reuse_checkpoints=True, mode_selection="coverage",
                       selection_pool=64, decode_per_n=True, results=per_n)["per_scene"]["hotel"]["results"]
-    assert set(cov) == {"scept#s0", "scept#s0@5", "constant_velocity"}
+    assert set(cov) == {"scept#s0", "constant_velocity"}
     assert cov["scept#s0"]["min_ade_1"] == pytest.approx(r["scept#s0"]["min_ade_1"])  # the first pick is the same
     recs5 = read_records(per_n)
-    for metric, src in (("min_ade_5", "scept#s0@5"), ("min_fde_20", "scept#s0"), ("min_ade_1", "scept#s0")):
+    for metric, src in (("min_ade_5", "scept#s0"), ("min_fde_20", "scept#s0"), ("min_ade_1", "scept#s0")):
         (rec5,) = select(recs5, method="scept", modes="joint", metric=metric)
         assert rec5.value == pytest.approx(cov[src][metric])

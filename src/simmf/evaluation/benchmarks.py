@@ -35,6 +35,7 @@ from simmf.training.train import train
 
 if TYPE_CHECKING:
     from simmf.evaluation.results import Record
+    from simmf.model.simmf import SIMMF
     from simmf.training.config import TrainConfig
 
 #: The N of the best-of-N metrics in the INTERACTION / nuScenes-mini benchmarks (6: the AV2 / INTERACTION K).
@@ -185,6 +186,7 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
 
     if seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {seeds}")
+    inference = _Inference(mode_selection, selection_pool, decode_per_n)
     out = Path(out)
     per_scene: dict[str, dict[str, Any]] = {}
     timing: dict[str, dict[str, float]] = {}
@@ -209,19 +211,16 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
                 ckpt, training[f"{v}#s{k}"] = _train_or_reuse(cfg, reuse_checkpoints)
                 timing[scene][f"{v}#s{k}"] = training[f"{v}#s{k}"]["wall_time_s"]
                 model, _ = load_checkpoint(ckpt)
-                if mode_selection is not None or selection_pool is not None:
-                    model.with_mode_selection(mode_selection or model.config.latent.eval_selection, selection_pool)
                 hist, horizon = model.config.time.history_frames, model.config.time.horizon_steps
                 joint = CliqueConfig.preset(clique_preset, **cfg.clique_overrides)
-                fcs.append(ModelForecaster(model, joint, 20, f"{v}#s{k}"))
-                if decode_per_n:
-                    fcs.extend(ModelForecaster(model, joint, n, f"{v}#s{k}@{n}") for n in _PER_N)
+                fcs.extend(_joint_forecasters(model, joint, f"{v}#s{k}", inference))
                 if per_agent_modes:
                     solo = CliqueConfig.preset(clique_preset, **(cfg.clique_overrides | {"max_clique_size": 1}))
                     fcs.append(ModelForecaster(model, solo, 20, f"{v}_per_agent#s{k}"))
         fcs.append(KinematicForecaster("cv", horizon or 12, hist or 8))
         ev = evaluate(fcs, ds, "test", hist or 8, horizon or 12, stride=1, max_samples=max_eval_samples,
                       full_history=True, num_samples=ETH_UCY_NUM_SAMPLES, progress=progress, keep_samples=2)
+        _merge_per_n(ev["results"], inference)
         ev["training_seconds"] = timing[scene]
         ev["training"] = training
         write_report(ev, out / scene, ds, title=f"ETH/UCY {scene} (leave-one-out)")
@@ -239,10 +238,8 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
                           train_wall_s=_mean_or_none([t.get("wall_time_s") for t in tr]),
                           threads=tr[0].get("threads") if tr else None, date=date, command=command)
             for n in ETH_UCY_NUM_SAMPLES:
-                src = [f"{r}@{n}" if decode_per_n and n in _PER_N and f"{r}@{n}" in ev["results"] else r
-                       for r in runs]
                 for metric in (f"min_ade_{n}", f"min_fde_{n}"):
-                    records.append(from_seeds([ev["results"][r][metric] for r in src], metric=metric, **fields))
+                    records.append(from_seeds([ev["results"][r][metric] for r in runs], metric=metric, **fields))
         if learning_curve:
             curves[scene] = {}
             for v in variants:
@@ -252,7 +249,7 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
                     continue
                 cfg = variant_config(v, train_preset, [*overrides, "trainer.seed=0"], cache, run_dir)
                 curves[scene][v] = _learning_curve(v, cfg, steps, ds, hist or 8, horizon or 12, max_eval_samples,
-                                                   progress)
+                                                   progress, inference)
                 records.extend(_curve_records(curves[scene][v], scene, v, n_agents, date, command))
     if len(per_scene) > 1:  # averages over the splits run, as their own records
         records.extend(_split_average_records(records, len(per_scene), date, command))
@@ -281,13 +278,47 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
     return {"per_scene": per_scene, "markdown": md, "records": records, "curves": curves}
 
 
+@dataclasses.dataclass(frozen=True)
+class _Inference:
+    """The eth-ucy benchmark's inference switches (see :func:`run_eth_ucy`)."""
+
+    mode_selection: str | None = None
+    selection_pool: int | None = None
+    decode_per_n: bool = False
+
+
+def _joint_forecasters(model: SIMMF, joint: CliqueConfig, name: str, inf: _Inference) -> list[Forecaster]:
+    """The joint-mode forecasters of one checkpoint: 20 modes (``name``), and with ``decode_per_n`` one more
+    per :data:`_PER_N` (``name/N``), after the inference switches are applied to ``model``."""
+    if inf.mode_selection is not None or inf.selection_pool is not None:
+        model.with_mode_selection(inf.mode_selection or model.config.latent.eval_selection, inf.selection_pool)
+    fcs: list[Forecaster] = [ModelForecaster(model, joint, 20, name)]
+    if inf.decode_per_n:
+        fcs.extend(ModelForecaster(model, joint, n, f"{name}/{n}") for n in _PER_N)
+    return fcs
+
+
+def _merge_per_n(results: dict[str, dict[str, Any]], inf: _Inference) -> None:
+    """With ``decode_per_n``: each main forecaster's best-of-N metrics taken from its own N-mode decode (whose
+    results entry is then dropped), so that every later step reads one entry per forecaster."""
+    if not inf.decode_per_n:
+        return
+    for name in [k for k in results if "/" in k]:
+        base, n = name.rsplit("/", 1)
+        extra = results.pop(name)
+        for m in ("ade", "fde"):
+            results[base][f"min_{m}_{n}"] = extra[f"min_{m}_{n}"]
+
+
 def _learning_curve(v: str, cfg: TrainConfig, steps: Sequence[tuple[int, Path]], ds: DatasetDir, hist: int,
-                    horizon: int, max_eval_samples: int | None, progress: bool) -> list[tuple[int, dict[str, Any]]]:
+                    horizon: int, max_eval_samples: int | None, progress: bool,
+                    inference: _Inference = _Inference()) -> list[tuple[int, dict[str, Any]]]:
     """``[(step, results)]``: variant ``v``'s kept step checkpoints evaluated with joint modes (best of 20)."""
     joint = CliqueConfig.preset(VARIANTS[v][1], **cfg.clique_overrides)
-    cfcs: list[Forecaster] = [ModelForecaster(load_checkpoint(p)[0], joint, 20, f"{v}@{st}") for st, p in steps]
+    cfcs = [f for st, p in steps for f in _joint_forecasters(load_checkpoint(p)[0], joint, f"{v}@{st}", inference)]
     cev = evaluate(cfcs, ds, "test", hist, horizon, stride=1, max_samples=max_eval_samples, full_history=True,
                    num_samples=ETH_UCY_NUM_SAMPLES, progress=progress)
+    _merge_per_n(cev["results"], inference)
     return [(st, cev["results"][f"{v}@{st}"]) for st, _ in steps]
 
 
