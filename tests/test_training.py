@@ -182,6 +182,13 @@ def test_export_is_smaller_and_predicts_the_same(trained: Path, tmp_path: Path, 
     assert Predictor.from_checkpoint(dst).dataset == "synthetic"
     relabelled = export_checkpoint(dst, tmp_path / "relabelled.ckpt", dataset="interaction")
     assert Predictor.from_checkpoint(relabelled).dataset == "interaction"
+    cov = Predictor.from_checkpoint(export_checkpoint(dst, tmp_path / "cov.ckpt", mode_selection="coverage",
+                                                      selection_pool=64), num_modes=2)
+    assert (cov.model.config.latent.eval_selection, cov.model.config.latent.eval_pool) == ("coverage", 64)
+    np.testing.assert_allclose(cov.predict(sc, 8).most_likely(), a.most_likely(), atol=1e-5)  # same first pick
+    with pytest.raises(ConfigError, match="eval_selection"):
+        export_checkpoint(dst, tmp_path / "bad.ckpt", mode_selection="nms")
+    assert not (tmp_path / "bad.ckpt").exists()
 
 
 def test_cli_evaluate_mode_selection_switch(trained: Path, dataset: Path, tmp_path: Path) -> None:

@@ -223,12 +223,15 @@ def export(
     out: Annotated[Path, typer.Argument(help="weights-only checkpoint to write")],
     dataset: Annotated[str | None, typer.Option(help="adapter name of the training data to record (default: "
                                                      "from the checkpoint or its data.root manifest)")] = None,
+    mode_selection: Annotated[str | None, typer.Option(help="store this inference joint-mode selection: hamming "
+                                                            "(ScePT's) or coverage")] = None,
+    selection_pool: Annotated[int | None, typer.Option(help="store this selection pool (candidates scanned)")] = None,
 ) -> None:
     """Strip a training checkpoint to what the Predictor needs (weights + configs + versions + the
     training dataset's name)."""
     from simmf.training.train import export_checkpoint
 
-    p = export_checkpoint(checkpoint, out, dataset)
+    p = export_checkpoint(checkpoint, out, dataset, mode_selection, selection_pool)
     typer.echo(f"wrote {p} ({p.stat().st_size / 1e6:.2f} MB)")
 
 
@@ -372,6 +375,9 @@ def diagnose_latents_cmd(
     modes: Annotated[int, typer.Option(help="top-N modes for the endpoint spread")] = 5,
     seed: Annotated[int, typer.Option(help="sampling seed")] = 0,
     out: Annotated[Path | None, typer.Option(help="write latents.json and modes.png here")] = None,
+    mode_selection: Annotated[str | None, typer.Option(help="joint-mode selection at inference: hamming (ScePT's) "
+                                                            "or coverage (default: the checkpoint's)")] = None,
+    selection_pool: Annotated[int | None, typer.Option(help="best-ranked candidates the selection scans")] = None,
 ) -> None:
     """Do the latents carry modes? Prior entropy and KL per latent step, top-N endpoint spread, and how far
     one latent step moves the endpoint (see simmf.evaluation.latents); a picture of one agent's modes."""
@@ -384,6 +390,8 @@ def diagnose_latents_cmd(
 
     ds = DatasetDir(data)
     model, tc = load_checkpoint(checkpoint)
+    if mode_selection is not None or selection_pool is not None:
+        model.with_mode_selection(mode_selection or model.config.latent.eval_selection, selection_pool)
     cc = tc.clique_config()
     d = diagnose_latents(model, ds, split, cc, samples, modes, seed)
     typer.echo(diagnostics_table(d))

@@ -159,6 +159,7 @@ def diagnose_latents(model: SIMMF, ds: DatasetDir, split: str, clique_config: Cl
         "num_categories": cfg.latent.num_categories, "ln_k": math.log(cfg.latent.num_categories),
         "latent_steps": cfg.num_latent_steps, "step_s": cfg.steps_per_latent * tm.dt,
         "num_modes": num_modes, "samples": len(parts), "agents": int(cat["types"].size),
+        "mode_selection": cfg.latent.eval_selection, "selection_pool": cfg.latent.eval_pool,
         "prior_entropy_per_step": [float(v) for v in cat["entropy"].mean(0)],
         "kl_per_step": [float(v) for v in cat["kl"].mean(0)],
         "by_type": by_type, "all": summary(np.ones(cat["types"].size, dtype=bool)),

@@ -283,11 +283,13 @@ def refuse_changed_config(out: Path, cfg: TrainConfig) -> None:
                          f"use another --out, or delete {out} to start over")
 
 
-def export_checkpoint(src: str | Path, dst: str | Path, dataset: str | None = None) -> Path:
+def export_checkpoint(src: str | Path, dst: str | Path, dataset: str | None = None,
+                      mode_selection: str | None = None, selection_pool: int | None = None) -> Path:
     """Write a weights-only copy of a training checkpoint (no optimizer / loop state) atomically: what
     :class:`~simmf.predictor.Predictor` needs, a third of the size. The copy records the training dataset's
     adapter name: ``dataset``, else the one the checkpoint holds, else the manifest under its ``data.root``
-    (read now, while the data is still there)."""
+    (read now, while the data is still there). ``mode_selection`` / ``selection_pool`` set the copy's
+    inference-time joint-mode selection (``latent.eval_selection`` / ``eval_pool``; weights unchanged)."""
     import os
 
     import torch
@@ -299,6 +301,16 @@ def export_checkpoint(src: str | Path, dst: str | Path, dataset: str | None = No
     found = dataset or meta.get("dataset") or dataset_source(meta["train_config"].get("data", {}).get("root"))
     if found:
         meta["dataset"] = str(found)
+    if mode_selection is not None or selection_pool is not None:
+        from simmf.model.config import from_dict
+
+        latent = dict(meta["model_config"].get("latent", {}))
+        if mode_selection is not None:
+            latent["eval_selection"] = mode_selection
+        if selection_pool is not None:
+            latent["eval_pool"] = int(selection_pool)
+        meta["model_config"] = {**meta["model_config"], "latent": latent}
+        from_dict(meta["model_config"])  # a clear ConfigError before anything is written
     slim = {"state_dict": ck["state_dict"], "simmf": meta, "global_step": ck.get("global_step", 0),
             "epoch": ck.get("epoch", 0)}
     dst = Path(dst)
