@@ -132,8 +132,8 @@ def eth_ucy_selection(results: Path) -> str:
 
 def _compare_seeded(arms: tuple[tuple[str, list[Record]], tuple[str, list[Record]]]) -> str:
     """Two arms (label, joint-mode records of one method trained with several seeds) side by side: mean ± std
-    of best of 1 / 5 / 20, then a verdict per metric: an arm is better only when the gap exceeds the two
-    stds added, else "within noise"."""
+    of best of 1 / 5 / 20, then a verdict per metric: an arm is better only when the gap exceeds the
+    combined std (:func:`_combined_std`), else "within noise"."""
     (la, ra), (lb, rb) = arms
     lines = ["| split | arm | steps | seeds | N = 1 minADE / minFDE | N = 5 | N = 20 |",
              "|---|---|---|---|---|---|---|"]
@@ -150,9 +150,9 @@ def _compare_seeded(arms: tuple[tuple[str, list[Record]], tuple[str, list[Record
                 a, b = _one(ra, split=split, metric=metric), _one(rb, split=split, metric=metric)
                 if a is None or b is None:
                     continue
-                gap, spread = a.value - b.value, a.std + b.std
+                gap, spread = a.value - b.value, _combined_std(a, b)
                 word = (f"{la} better" if gap < 0 else f"{lb} better") if abs(gap) > spread else "within noise"
-                verdicts.append(f"{split} {metric}: {word} ({gap:+.3f} m; stds {a.std:.3f} + {b.std:.3f})")
+                verdicts.append(f"{split} {metric}: {word} ({gap:+.3f} m; combined std {spread:.3f})")
     return "\n".join(lines) + "\n\n" + "; ".join(verdicts) + "."
 
 
@@ -209,6 +209,23 @@ def demo(results: Path) -> str:
             f"training per seed (mean wall time): {steps}; command: `{some.command}`; {some.date}.*")
 
 
+def demo_before(results: Path) -> str:
+    """The demo's simmf and scept before ScePT's per-agent CVaR entered both presets
+    (``results/diagnostics/demo_before_per_agent_cvar.json``, the 2026-12-15 run) and now (``results/demo.json``)."""
+    path = results / "diagnostics" / "demo_before_per_agent_cvar.json"
+    if not path.is_file():
+        return "- No earlier demo run recorded."
+    recs = [dataclasses.replace(r, method=f"{r.method} (before)") for r in read_records(path)]
+    recs += read_records(results / "demo.json")
+    rows = [(f"`{m}`{' ' + era if era else ''}", {"method": f"{m}{' ' + era if era else ''}"})
+            for m in ("simmf", "scept") for era in ("(before)", "")]
+    rows = [(label.replace(" (before)", ", presets before the per-agent CVaR"), f) for label, f in rows]
+    cols = [(c, {"metric": m}) for c, m in (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"),
+                                            ("minADE_10", "min_ade_10"), ("FDE@4s (best of 3)", "fde3@4s"),
+                                            ("collision rate", "collision_rate"))]
+    return render_table(recs, rows, cols)
+
+
 def _verdict(ours: Record, ref: float, tol: float = 0.05) -> str:
     r = ours.value / ref
     return f"within {100 * tol:.0f} % ({r:.2f}×)" if abs(r - 1) <= tol else (
@@ -231,11 +248,16 @@ def eth_ucy_calibration_notes(results: Path) -> str:
     return "\n".join(lines) if lines else "- No calibration run recorded yet."
 
 
+def _combined_std(a: Record, b: Record) -> float:
+    """The spread a gap between two seeded means must exceed to count: ``sqrt(std_a² + std_b²)``."""
+    return math.hypot(a.std, b.std)
+
+
 def _gap(a: Record | None, b: Record | None) -> str:
-    """"A beats B" only when the gap exceeds the combined std of the two."""
+    """"A beats B" only when the gap exceeds the combined std of the two (:func:`_combined_std`)."""
     if a is None or b is None:
         return "not measured"
-    gap, spread = b.value - a.value, math.hypot(a.std, b.std)
+    gap, spread = b.value - a.value, _combined_std(a, b)
     if len(a.seeds) < 2 or len(b.seeds) < 2:
         return f"{a.value:.3f} vs {b.value:.3f} (one seed: no spread, no claim)"
     if abs(gap) <= spread:
@@ -332,6 +354,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_selection": eth_ucy_selection,
     "eth_ucy_dropout": eth_ucy_dropout,
     "demo_notes": demo_notes,
+    "demo_before": demo_before,
     "eth_ucy_calibration": eth_ucy_calibration,
     "eth_ucy_variants": eth_ucy_variants,
     "demo": demo,
