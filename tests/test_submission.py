@@ -288,7 +288,7 @@ def test_cli_submit_and_predict_on_waymo(tmp_path: Path) -> None:
                             "--out", str(tmp_path / "p.png"), "--json", str(tmp_path / "p.json")])
     assert r.exit_code == 0, r.output
     assert json.loads((tmp_path / "p.json").read_text())["scene_id"] == "ee519cf571686d19"
-    assert "bundled synthetic-world model is predicting a 'waymo' scene" in r.stderr
+    assert "a model trained on 'synthetic' is predicting a 'waymo' scene" in r.stderr
     r = runner.invoke(app, ["predict", str(tmp_path / "w"), "--split", "nope", "--out", str(tmp_path / "p.png")])
     assert r.exit_code == 2 and "nope" in r.stderr
 
