@@ -102,7 +102,7 @@ SCEPT_ORIGINAL_SCORED_AGENTS: dict[str, int] = {"zara1": 2356, "eth": 364}
 
 #: best-of-N values scored by the ETH/UCY benchmark (N = 20 is the protocol's headline).
 ETH_UCY_NUM_SAMPLES: tuple[int, ...] = (1, 5, 20)
-#: the best-of-N decoded on their own with ``decode_per_n`` (N = 1 is the first pick of any decode; 20 is the main one)
+#: the best-of-N decoded on their own with ``decode_per_n`` (best of 1 and 20 are read from the 20-mode decode)
 _PER_N: tuple[int, ...] = (5,)
 
 
@@ -180,7 +180,8 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
     (``"hamming"``, ScePT's rule, or ``"coverage"``) and ``selection_pool`` (candidates scanned) override
     the checkpoints' ``latent.eval_selection`` / ``eval_pool``; ``decode_per_n`` decodes ``N`` joint modes
     for each best-of-``N`` (ScePT's evaluation repeats its run per ``N``) instead of ranking the 20 decoded
-    modes by probability and keeping the first ``N`` (best of 1 is the same either way)."""
+    modes by probability and keeping the first ``N`` (best of 1 and of 20 are read from the 20-mode decode
+    either way)."""
     from simmf.evaluation.results import from_seeds, merge_records
     from simmf.sources.preprocess import preprocess
 
