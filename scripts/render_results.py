@@ -253,8 +253,9 @@ def _combined_std(a: Record, b: Record) -> float:
     return math.hypot(a.std, b.std)
 
 
-def _gap(a: Record | None, b: Record | None) -> str:
-    """"A beats B" only when the gap exceeds the combined std of the two (:func:`_combined_std`)."""
+def _gap(a: Record | None, b: Record | None, unit: str = " m") -> str:
+    """"A beats B" only when the gap exceeds the combined std of the two (:func:`_combined_std`); ``unit``
+    follows the gap ("" for rates)."""
     if a is None or b is None:
         return "not measured"
     gap, spread = b.value - a.value, _combined_std(a, b)
@@ -263,7 +264,7 @@ def _gap(a: Record | None, b: Record | None) -> str:
     if abs(gap) <= spread:
         return f"within noise ({a.value:.3f} ± {a.std:.3f} vs {b.value:.3f} ± {b.std:.3f})"
     who = "lower" if gap > 0 else "higher"
-    return f"{who} by {abs(gap):.3f} m, more than the combined std {spread:.3f} ({a.value:.3f} vs {b.value:.3f})"
+    return f"{who} by {abs(gap):.3f}{unit}, more than the combined std {spread:.3f} ({a.value:.3f} vs {b.value:.3f})"
 
 
 def demo_notes(results: Path) -> str:
@@ -338,7 +339,7 @@ def dataset_notes(results: Path, name: str) -> str:
         lines.append(f"- **Target simmf ≤ 0.9 × scept at FDE@{last}**: {ok} (ratio {ours.value / sc.value:.2f}).")
     c_o, c_s = _one(recs, method="simmf", metric="collision_rate"), _one(recs, method="scept", metric="collision_rate")
     if c_o is not None and c_s is not None:
-        lines.append(f"- **Collision rate, simmf against scept**: {_gap(c_o, c_s).replace(' m,', ',')}.")
+        lines.append(f"- **Collision rate, simmf against scept**: {_gap(c_o, c_s, unit='')}.")
     return "\n".join(lines)
 
 

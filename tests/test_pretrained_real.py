@@ -4,7 +4,7 @@ velocity on scenes it never saw in training."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
@@ -60,8 +60,8 @@ def _best_of_n_vs_cv(p: Predictor, scenes: Iterator[Scene], every: int) -> tuple
     ("interaction", "interaction", _interaction_test_scenes, 2),
     ("nuscenes_mini", "scenarionet", _nuscenes_test_scenes, 1),
 ])
-def test_bundled_real_data_model_beats_constant_velocity_on_held_out_scenes(name: str, dataset: str, scenes,
-                                                                              every: int) -> None:
+def test_bundled_real_data_model_beats_constant_velocity_on_held_out_scenes(
+        name: str, dataset: str, scenes: Callable[[], Iterator[Scene]], every: int) -> None:
     assert name in PRETRAINED
     p = Predictor.pretrained(name, num_modes=6)
     assert p.dataset == dataset and p.model.config.time.dt == pytest.approx(0.5)
