@@ -730,3 +730,22 @@ def test_changed_config_on_existing_run_folder_is_refused_before_writing(uninter
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before  # nothing written
     # run-control fields may change: the finished run is resumed (nothing left to train), not refused
     assert train(load_train_config("tiny", _tiny(train_data, out, "trainer.devices=1"))).epochs == 2
+
+
+def test_training_wall_time_survives_a_resume(uninterrupted: Path, train_data: Path, tmp_path: Path) -> None:
+    # the checkpoint keeps the training wall time; re-running a finished run reports that time, not the
+    # few milliseconds of its (empty) fit, so a benchmark that resumes finished runs keeps their real cost
+    import shutil
+
+    import torch
+
+    from simmf.training.config import load_train_config
+    from simmf.training.train import train
+
+    out = tmp_path / "run"
+    shutil.copytree(uninterrupted, out)
+    stored = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    wall = float(stored["simmf_train_wall_s"])
+    assert wall > 0.05  # several optimisation steps and validations
+    res = train(load_train_config("tiny", _tiny(train_data, out)))
+    assert res.steps == stored["global_step"] and wall <= res.wall_time_s < wall + 30.0

@@ -114,3 +114,52 @@ def test_polygon_lanes_use_boundaries() -> None:
     p = local_rasters(vm, np.array([[50.0, 0.0]]), np.array([0.0]), K, RES, BEHIND, channels=("drivable",))[0, 0]
     y = patch_pixel_centers(K, RES, BEHIND)[..., 1]
     assert p[np.abs(y) < 4.5].all() and p.shape == (K, K)
+
+
+def _shapely_tile(r: MapRasterizer, tx: int, ty: int) -> np.ndarray:
+    """Reference tile: shapely's point-in-polygon at every pixel centre of the channel's union."""
+    import shapely
+
+    t, px = r.tile_px, r.pixel_m
+    x0, y0 = tx * t * px, ty * t * px
+    box = shapely.box(x0, y0, x0 + t * px, y0 + t * px)
+    c = (np.arange(t) + 0.5) * px
+    gx, gy = np.meshgrid(x0 + c, y0 + c, indexing="xy")
+    out = np.zeros((t, t), np.uint8)
+    for ch, geoms in enumerate(r._geoms):
+        hit = [g for g in geoms if g.intersects(box)]
+        if hit:
+            out |= shapely.intersects_xy(shapely.union_all(hit), gx, gy).astype(np.uint8) << ch
+    return out
+
+
+def holed_map() -> VectorMap:
+    """A drivable square with a square hole, an overlapping second square, a crosswalk given clockwise."""
+    ring = np.array([[0.0, 0.0], [30.0, 0.0], [30.0, 30.0], [0.0, 30.0]])
+    return VectorMap("holed", (Lane("l", np.array([[-20.0, 3.3], [60.0, 17.1]])),),
+                     drivable_areas=(PolygonElement("sq", ring), PolygonElement("sq2", ring * 0.77 + 12.3)),
+                     crosswalks=(PolygonElement("cw", ring[::-1] * 0.31 + 4.1),))
+
+
+@pytest.mark.parametrize("make_map", [cross_map, holed_map])
+def test_scanline_tiles_equal_point_in_polygon(make_map: object) -> None:
+    import shapely
+
+    vm = make_map()  # type: ignore[operator]
+    r = MapRasterizer(vm, 0.5, tile_px=64)
+    if vm.map_id == "holed":  # punch the hole into the first drivable polygon
+        g = r._geoms[0]
+        g[1] = shapely.Polygon(g[1].exterior.coords, [[(8, 8), (20, 8), (20, 20), (8, 20)]])
+        r._trees[0] = shapely.STRtree(g)
+        from simmf.maps.raster import polygon_edges
+
+        r._edges[0] = polygon_edges(g)
+    rng = np.random.default_rng(0)
+    r.patches(rng.uniform(-40, 60, (30, 2)), rng.uniform(-np.pi, np.pi, 30), 32, 0.5, 8.0)
+    assert r.tiles_built >= 4
+    for key, slot in r._slots.items():
+        want = _shapely_tile(r, *key)
+        assert np.array_equal(r._tiles[slot], want), (key, int((r._tiles[slot] != want).sum()))
+    if vm.map_id == "holed":  # the hole is empty, the overlap of the two squares is filled
+        bits = r.sample(np.array([[9.0, 18.0], [25.0, 25.0], [5.0, 5.0]]))
+        assert [(int(b) & 1) for b in bits] == [0, 1, 1]

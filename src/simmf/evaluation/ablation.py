@@ -20,7 +20,6 @@ scept     scept        scept          all of S, T, A (the ScePT baseline, same c
 from __future__ import annotations
 
 import os
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -98,13 +97,12 @@ def run_ablation(data_root: str | Path, out_dir: str | Path, variants: Sequence[
     for v in variants:
         clique_preset = VARIANTS[v][1]
         cfg = variant_config(v, train_preset, overrides, data_root, out / "train" / v)
-        t0 = time.perf_counter()
         res = train(cfg)
         # the end of the step budget, the same for every variant (a "best" checkpoint by validation loss
         # would pick different steps per variant, and annealed loss weights make that loss incomparable)
         ckpt = res.last_checkpoint
         model, _ = load_checkpoint(ckpt)
-        training[v] = {"epochs": res.epochs, "steps": res.steps, "wall_time_s": time.perf_counter() - t0,
+        training[v] = {"epochs": res.epochs, "steps": res.steps, "wall_time_s": res.wall_time_s,
                        "train_samples": res.train_samples, "checkpoint": str(ckpt),
                        "parameters": sum(p.numel() for p in model.parameters()),
                        "threads": int(os.environ.get("OMP_NUM_THREADS") or torch.get_num_threads())}

@@ -26,9 +26,13 @@ counter-clockwise from world +x (the rotation ScePT gets wrong by passing radian
 Instead each map is rasterised once, lazily, into world-aligned bit-packed tiles (one byte per
 pixel, one bit per channel) at ``resolution_m / supersample``; a patch is then a vectorised
 nearest-neighbour gather of its rotated pixel centres from the tiles (about 1 ms per 10 agents
-at 64 x 64 px). Tiles are built with shapely 2 (``STRtree`` query per tile, clipped union,
-``contains_xy`` at pixel centres). :func:`reference_patch` rasterises exactly at the rotated pixel
-centres and is what the tests hold the fast path against.
+at 64 x 64 px). A tile is filled by scanlines (:func:`scanline_fill`): the polygons of a channel
+that touch the tile (``STRtree`` query) are turned, once per map, into oriented edges (exteriors
+counter-clockwise, holes clockwise), and each row of pixel centres takes the nonzero winding number
+of its crossings, so a pixel is set exactly when its centre is inside some polygon (the union of
+the channel's polygons, holes respected), at the cost of the crossings rather than a point-in-polygon
+test per pixel. :func:`reference_patch` rasterises with shapely at the rotated pixel centres and is
+what the tests hold the fast path against.
 
 Divider lines are drawn ``max(line_width_m, 1.8 * resolution_m)`` wide so that a line crossing the
 patch at any angle leaves no gaps after the nearest-neighbour resampling.
@@ -38,6 +42,7 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import shapely
@@ -146,10 +151,17 @@ class MapRasterizer:
         self.resolution_m = float(resolution_m)
         self.pixel_m = float(resolution_m) / supersample
         self.tile_px = int(tile_px)
+        if self.tile_px < 1 or self.tile_px & (self.tile_px - 1):
+            raise ValueError(f"tile_px must be a power of two, got {tile_px}")
+        self._tile_shift = self.tile_px.bit_length() - 1
+        # pixel indices and tile offsets (slot << 2 shift) in int32 where they fit: half the memory traffic
+        fits = (int(max_tiles) << (2 * self._tile_shift)) < 2**31
+        self._index_dtype: type[np.signedinteger[Any]] = np.int32 if fits else np.int64
         self.max_tiles = int(max_tiles)
         half = max(line_width_m, 1.8 * resolution_m) / 2.0
         self._geoms = channel_geometries(vmap, self.channels, lane_half_width_m, half)
         self._trees = [shapely.STRtree(g) if len(g) else None for g in self._geoms]
+        self._edges = [polygon_edges(g) for g in self._geoms]
         self._slots: dict[tuple[int, int], int] = {}
         self._tiles: U8 = np.zeros((16, self.tile_px, self.tile_px), dtype=np.uint8)
         self.tiles_built = 0
@@ -161,21 +173,15 @@ class MapRasterizer:
         t, r = self.tile_px, self.pixel_m
         x0, y0 = tx * t * r, ty * t * r
         box = shapely.box(x0, y0, x0 + t * r, y0 + t * r)
-        centers = (np.arange(t, dtype=np.float64) + 0.5) * r
-        gx, gy = np.meshgrid(x0 + centers, y0 + centers, indexing="xy")  # [y, x]
         out = np.zeros((t, t), dtype=np.uint8)
-        for c, (geoms, tree) in enumerate(zip(self._geoms, self._trees, strict=True)):
+        for c, (tree, edges) in enumerate(zip(self._trees, self._edges, strict=True)):
             if tree is None:
                 continue
             hit = tree.query(box, predicate="intersects")
             if hit.size == 0:
                 continue
-            region = shapely.union_all(shapely.intersection(geoms[hit], box))
-            if region.is_empty:
-                continue
-            shapely.prepare(region)
-            inside = shapely.intersects_xy(region, gx, gy)
-            out |= inside.astype(np.uint8) << c
+            inside = scanline_fill(edges.of(hit), x0, y0, r, t)
+            out |= (inside.astype(np.uint8) << c).astype(np.uint8)
         return out
 
     def _slot(self, key: tuple[int, int]) -> int:
@@ -192,10 +198,10 @@ class MapRasterizer:
         self.tiles_built += 1
         return s
 
-    def _gather(self, px: NDArray[np.int64], py: NDArray[np.int64]) -> U8:
+    def _gather(self, px: NDArray[Any], py: NDArray[Any]) -> U8:
         """Bit-packed values at global tile-pixel indices ``px``, ``py`` (same shape), building tiles as needed."""
-        t = self.tile_px
-        tx, ty = px // t, py // t
+        t, sh = self.tile_px, self._tile_shift
+        tx, ty = px >> sh, py >> sh  # floor division by the power-of-two tile size, also for negatives
         tx0, ty0 = int(tx.min()), int(ty.min())
         w, h = int(tx.max()) - tx0 + 1, int(ty.max()) - ty0 + 1
         flat = (ty - ty0) * w + (tx - tx0)
@@ -203,14 +209,17 @@ class MapRasterizer:
             used = np.flatnonzero(np.bincount(flat.reshape(-1), minlength=w * h))
         else:
             used = np.unique(flat)
-        lut = np.full(w * h, -1, dtype=np.int64)
+        lut = np.full(w * h, -1, dtype=px.dtype)
         keys = [(tx0 + u % w, ty0 + u // w) for u in used.tolist()]
         missing = sum(k not in self._slots for k in keys)
         if self._slots and len(self._slots) + missing > self.max_tiles:
             self._slots.clear()  # simple bounded cache: start over rather than evict one by one
         for u, k in zip(used.tolist(), keys, strict=True):
             lut[u] = self._slot(k)
-        offset = lut[flat] * (t * t) + (py - ty * t) * t + (px - tx * t)
+        if (len(self._slots) << (2 * sh)) >= 2**31:  # more tiles at once than int32 offsets can address
+            lut, px, py = lut.astype(np.int64), px.astype(np.int64), py.astype(np.int64)
+        mask = t - 1
+        offset = (lut[flat] << (2 * sh)) + ((py & mask) << sh) + (px & mask)
         return self._tiles.reshape(-1)[offset]
 
     def sample(self, xy: ArrayLike) -> U8:
@@ -220,8 +229,8 @@ class MapRasterizer:
         p = p.reshape(-1, 2)
         if p.shape[0] == 0:
             return np.zeros(shape, dtype=np.uint8)
-        px = np.floor(p[:, 0] / self.pixel_m).astype(np.int64)
-        py = np.floor(p[:, 1] / self.pixel_m).astype(np.int64)
+        px = np.floor(p[:, 0] / self.pixel_m).astype(self._index_dtype)
+        py = np.floor(p[:, 1] / self.pixel_m).astype(self._index_dtype)
         return self._gather(px, py).reshape(shape)
 
     def patches(self, origins: ArrayLike, headings: ArrayLike, size_px: int, resolution_m: float,
@@ -242,11 +251,98 @@ class MapRasterizer:
         ox, oy = (o[:, 0] / self.pixel_m)[:, None, None], (o[:, 1] / self.pixel_m)[:, None, None]
         wx = ox + (c * lx)[:, :, None] - (s * ly)[:, None, :]
         wy = oy + (s * lx)[:, :, None] + (c * ly)[:, None, :]
-        bits = self._gather(np.floor(wx).astype(np.int64), np.floor(wy).astype(np.int64))  # [A, K, K]
+        dt = self._index_dtype
+        bits = self._gather(np.floor(wx).astype(dt), np.floor(wy).astype(dt))  # [A, K, K]
         out = np.empty((n, nc, size_px, size_px), dtype=np.uint8)
         for ch in range(nc):
             np.bitwise_and(np.right_shift(bits, ch), 1, out=out[:, ch])
         return out
+
+
+class PolygonEdges:
+    """Oriented boundary edges of an array of polygonal geometries: ``xy [E, 4]`` rows ``(xa, ya, xb, yb)``
+    (m), exterior rings counter-clockwise and holes clockwise, and ``start [G + 1]`` so that geometry ``g``
+    owns rows ``start[g]:start[g + 1]``. Non-polygonal parts (lines, points of a ``make_valid`` result)
+    have no area and no edges."""
+
+    def __init__(self, xy: F64, start: NDArray[np.int64]) -> None:
+        self.xy = xy
+        self.start = start
+
+    def of(self, geoms: NDArray[np.int64]) -> F64:
+        """Edge rows of the geometries ``geoms`` (indices), concatenated."""
+        a, b = self.start[geoms], self.start[geoms + 1]
+        n = b - a
+        if n.sum() == 0:
+            return np.zeros((0, 4))
+        rows = np.repeat(a - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+        return self.xy[rows]
+
+
+def polygon_edges(geoms: NDArray[np.object_]) -> PolygonEdges:
+    """:class:`PolygonEdges` of ``geoms`` (shapely geometries, any mix of polygons, multipolygons and
+    collections)."""
+    g = len(geoms)
+    if g == 0:
+        return PolygonEdges(np.zeros((0, 4)), np.zeros(1, np.int64))
+    parts, owner = shapely.get_parts(np.asarray(geoms, dtype=object), return_index=True)
+    poly = shapely.get_type_id(parts) == 3  # Polygon (multi-parts and collections were split above)
+    parts, owner = parts[poly], owner[poly]
+    rings = [shapely.get_exterior_ring(parts)]
+    ring_owner = [owner]
+    hole = [np.zeros(len(parts), bool)]
+    n_holes = shapely.get_num_interior_rings(parts)
+    for k in range(int(n_holes.max()) if len(parts) else 0):
+        has = n_holes > k
+        rings.append(shapely.get_interior_ring(parts[has], k))
+        ring_owner.append(owner[has])
+        hole.append(np.ones(int(has.sum()), bool))
+    ring_arr = np.concatenate(rings) if rings else np.zeros(0, dtype=object)
+    r_owner = np.concatenate(ring_owner).astype(np.int64)
+    r_hole = np.concatenate(hole)
+    xy, idx = shapely.get_coordinates(ring_arr, return_index=True)  # closed rings: last point == first
+    same = idx[1:] == idx[:-1]
+    seg = np.concatenate([xy[:-1][same], xy[1:][same]], axis=1)  # [E, 4] consecutive points of one ring
+    seg_ring = idx[:-1][same]
+    # shoelace: twice the signed area of each ring; counter-clockwise is positive
+    cross = seg[:, 0] * seg[:, 3] - seg[:, 2] * seg[:, 1]
+    area2 = np.bincount(seg_ring, weights=cross, minlength=len(ring_arr))
+    flip = (area2[seg_ring] < 0) != r_hole[seg_ring]  # exteriors turned counter-clockwise, holes clockwise
+    seg[flip] = seg[flip][:, [2, 3, 0, 1]]
+    seg_owner = r_owner[seg_ring]
+    order = np.argsort(seg_owner, kind="stable")
+    counts = np.bincount(seg_owner, minlength=g)
+    return PolygonEdges(seg[order], np.concatenate([[0], np.cumsum(counts)]).astype(np.int64))
+
+
+def scanline_fill(edges: F64, x0: float, y0: float, pixel_m: float, size_px: int) -> NDArray[np.bool_]:
+    """``bool [size_px (y), size_px (x)]``: which pixel centres ``(x0 + (j + 0.5) p, y0 + (i + 0.5) p)`` lie
+    inside the union of the closed, oriented rings whose edges are ``edges [E, 4]`` (:class:`PolygonEdges`),
+    by the nonzero winding rule. Every ring must be whole (not clipped to the tile), so that the
+    crossings of each row sum to zero."""
+    t = int(size_px)
+    if edges.shape[0] == 0:
+        return np.zeros((t, t), dtype=bool)
+    xa, ya, xb, yb = (edges[:, k] for k in range(4))
+    # rows whose centre y_i = y0 + (i + 0.5) p satisfies min(ya, yb) <= y_i < max(ya, yb) (half open)
+    lo = np.ceil((np.minimum(ya, yb) - y0) / pixel_m - 0.5)
+    hi = np.ceil((np.maximum(ya, yb) - y0) / pixel_m - 0.5)  # exclusive
+    lo, hi = np.clip(lo, 0, t).astype(np.int64), np.clip(hi, 0, t).astype(np.int64)
+    n = hi - lo
+    keep = n > 0
+    if not keep.any():
+        return np.zeros((t, t), dtype=bool)
+    e = np.repeat(np.flatnonzero(keep), n[keep])
+    row = np.repeat(lo[keep] - np.cumsum(n[keep]) + n[keep], n[keep]) + np.arange(int(n[keep].sum()))
+    yc = y0 + (row + 0.5) * pixel_m
+    xc = xa[e] + (yc - ya[e]) * (xb[e] - xa[e]) / (yb[e] - ya[e])
+    up = yb[e] > ya[e]
+    # a centre right of an upward crossing is one winding more inside (left of the edge), and of a downward
+    # crossing one less; the first affected column is the first centre strictly right of the crossing
+    col = np.clip(np.floor((xc - x0) / pixel_m - 0.5).astype(np.int64) + 1, 0, t)
+    acc = np.bincount(row * (t + 1) + col, weights=np.where(up, -1.0, 1.0), minlength=t * (t + 1))
+    winding = np.cumsum(acc.astype(np.int16).reshape(t, t + 1)[:, :t], axis=1, dtype=np.int16)  # 4x the f64
+    return winding != 0
 
 
 _REGISTRY: weakref.WeakKeyDictionary[VectorMap, dict[tuple[object, ...], MapRasterizer]] = (

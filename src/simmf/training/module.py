@@ -61,6 +61,25 @@ class SIMMFModule(L.LightningModule):
         self.train_cfg = train_config
         self.model_cfg = model_config if model_config is not None else train_config.model_config()
         self.model = SIMMF(self.model_cfg)
+        self._wall_before_s = 0.0  # training wall time (seconds) of the runs this one resumed
+        self._fit_start: float | None = None
+
+    @property
+    def train_wall_s(self) -> float:
+        """Training wall time in seconds, summed over this fit and every run it resumed (kept in checkpoints
+        as ``simmf_train_wall_s``), so a killed-and-resumed run reports what it cost in all."""
+        import time
+
+        now = time.perf_counter() - self._fit_start if self._fit_start is not None else 0.0
+        return self._wall_before_s + now
+
+    def on_fit_start(self) -> None:
+        import time
+
+        self._fit_start = time.perf_counter()
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        self._wall_before_s = float(checkpoint.get("simmf_train_wall_s", 0.0))
 
     def transfer_batch_to_device(self, batch: Any, device: torch.device, dataloader_idx: int) -> Any:
         return batch.to(device) if isinstance(batch, CliqueBatch) else super().transfer_batch_to_device(
@@ -96,3 +115,4 @@ class SIMMFModule(L.LightningModule):
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["simmf"] = checkpoint_metadata(self.train_cfg.to_dict(), self.model_cfg.to_dict(),
                                                   dataset_source(self.train_cfg.data.root))
+        checkpoint["simmf_train_wall_s"] = self.train_wall_s

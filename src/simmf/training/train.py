@@ -46,7 +46,6 @@ class TrainResult:
 
 def train(cfg: TrainConfig) -> TrainResult:
     """Train ``cfg`` (see module docstring). Raises ``ValueError`` for an empty or missing dataset."""
-    import time
 
     if not cfg.data.root:
         raise ValueError("train config field 'data.root': a dataset directory is required")
@@ -120,9 +119,8 @@ def train(cfg: TrainConfig) -> TrainResult:
     )
     module = SIMMFModule(cfg, mcfg)
     resume_from = str(last) if resume_ckpt is not None else None
-    t0 = time.perf_counter()
     trainer.fit(module, train_dl, val_dl, ckpt_path=resume_from)
-    wall = time.perf_counter() - t0
+    wall = module.train_wall_s  # this fit plus the runs it resumed
     if trainer.is_global_zero and not last.exists():  # e.g. stopped by max_time before an epoch ended
         trainer.save_checkpoint(last)
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if getattr(v, "numel", lambda: 1)() == 1}
