@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
@@ -317,6 +318,24 @@ def test_diagnose_latents_cli_on_a_small_trained_model(trained: Path, dataset: P
     assert "taken by: prior" in r.output
     assert d["encoding_std_across_agents"] > 0 and d["encoding_abs_mean"] > 0
     assert (tmp_path / "modes.png").stat().st_size > 0
+
+
+def test_shipped_demo_checkpoint_carries_modes(dataset: Path) -> None:
+    """The issue's done-when on the bundled synthetic model: its top-5 modes end apart (median endpoint
+    spread of vehicles >= 0.5 m) and flipping the first latent step moves the endpoint; its prior ranks
+    modes better than random ones (best of 5 by prior below best of 5 random)."""
+    from simmf.evaluation.latents import diagnose_latents
+    from simmf.sources.dataset_dir import DatasetDir
+    from simmf.training.checkpoint import load_checkpoint
+
+    model, tc = load_checkpoint(str(files("simmf") / "resources" / "synthetic_simmf.ckpt"))
+    d = diagnose_latents(model, DatasetDir(dataset), "train", tc.clique_config(), 12, 5, 0)
+    veh = d["by_type"]["VEHICLE"]
+    assert veh["agents"] >= 20
+    assert veh["endpoint_spread_median_m"] >= 0.5, veh
+    assert veh["flip_shift_median_m_per_step"][0] >= 0.5, veh
+    fde = d["all"]["best_of_n_fde_m"]
+    assert fde["prior"] < fde["random"], fde
 
 
 def test_flip_hypotheses_change_one_slot_at_one_step() -> None:
