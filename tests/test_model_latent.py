@@ -184,6 +184,67 @@ def test_coverage_selection_matches_brute_force_and_covers_each_agent() -> None:
         select_beam_by(rank, seq_of3, 4, 2, rule="nms")
 
 
+def prefix_reference(rank: list[float], seqs: list[tuple[int, ...]], width: int, slots: int) -> list[int]:
+    """Brute force of the prefix rule: each pick maximises, lexicographically, the number of slots given a
+    new own latent at step 0, then a new own prefix of steps 0..1, ...; ties to the higher rank."""
+    order = sorted((i for i in range(len(rank)) if rank[i] != float("-inf")), key=lambda i: -rank[i])
+    steps = len(seqs[0]) // slots
+    own = {i: [seqs[i][j::slots] for j in range(slots)] for i in order}  # own[i][slot] = per-step latents
+    seen: list[list[set[tuple[int, ...]]]] = [[set() for _ in range(slots)] for _ in range(steps)]
+    taken: list[int] = []
+    for _ in range(width):
+        rest = [i for i in order if i not in taken]
+        if not rest:
+            break
+
+        def key(i: int) -> tuple[int, ...]:
+            return (*(sum(own[i][j][:s + 1] not in seen[s][j] for j in range(slots)) for s in range(steps)),
+                    -order.index(i))
+
+        best = max(rest, key=key)
+        taken.append(best)
+        for s in range(steps):
+            for j in range(slots):
+                seen[s][j].add(own[best][j][:s + 1])
+    return taken
+
+
+def test_prefix_selection_matches_brute_force_and_covers_the_first_step_first() -> None:
+    from simmf.model.latent import select_beam_by
+
+    g = torch.Generator().manual_seed(5)
+    for trial in range(6):
+        groups, f, steps, slots, width = 3, 40, 1 + trial % 3, 1 + trial % 2, 6
+        seqs_t = torch.randint(0, 4, (groups, f, steps * slots), generator=g)
+        rank = torch.randn(groups, f, generator=g)
+        if trial % 3 == 2:
+            rank[:, ::5] = float("-inf")
+
+        def seq_of(i: torch.Tensor, seqs_t: torch.Tensor = seqs_t) -> torch.Tensor:
+            return torch.gather(seqs_t, 1, i[..., None].expand(-1, -1, seqs_t.shape[-1]))
+
+        idx, ok = select_beam_by(rank, seq_of, width, 2, rule="prefix", pool_size=f, slots=slots)
+        cov, _ = select_beam_by(rank, seq_of, width, 2, rule="coverage", pool_size=f, slots=slots)
+        for gi in range(groups):
+            seqs = [tuple(seqs_t[gi, c].tolist()) for c in range(f)]
+            got = [int(i) for i, o in zip(idx[gi], ok[gi], strict=True) if o]
+            assert got == prefix_reference(rank[gi].tolist(), seqs, width, slots)
+        if steps == 1:  # one latent step: the prefix is the sequence
+            assert torch.equal(idx, cov)
+    # one agent, 2 latent steps, K = 4, ranks preferring first-step category 0: the 4 best sequences all
+    # start with 0 and coverage takes them; the prefix rule gives the 4 picks the 4 first-step categories
+    cand = torch.tensor(list(itertools.product(range(4), repeat=2)))  # [16, 2]: (step 0, step 1)
+    rank = -(cand[:, 0].float() * 10 + cand[:, 1].float())[None]
+    seqs_t = cand[None]
+
+    def seq_of1(i: torch.Tensor) -> torch.Tensor:
+        return seqs_t[0][i]
+
+    for rule, first in (("coverage", {0}), ("prefix", {0, 1, 2, 3})):
+        idx, ok = select_beam_by(rank, seq_of1, 4, 2, rule=rule, pool_size=16, slots=1)
+        assert ok.all() and set(cand[idx[0], 0].tolist()) == first, (rule, cand[idx[0]])
+
+
 def test_select_beam_diversity_and_padding() -> None:
     # four candidates, two pairs of near-duplicates: with min_hamming 2 the second pick skips the twin
     prefix = torch.zeros(1, 1, 0, dtype=torch.int64)

@@ -22,7 +22,7 @@ Candidate pairs (:func:`candidate_pair_chunks`) come in one of two ways:
   is among the other's ``m`` nearest (:func:`neighbour_pairs`). A clique holds a handful of agents, and
   its members are the agents that come closest, so the few nearest at each step are the ones that
   matter; the candidates are at most ``2 m (K - k0 + 1)`` per agent whatever the density, so the
-  pairs grow as ``O(N m)``. Found with one ``cKDTree`` per step (k nearest within a bound beyond which
+  pairs grow as ``O(N m)``. Found with one ``cKDTree`` over all steps (k nearest within a bound beyond which
   no pair can have a term), exact: ties at the ``m``-th neighbour are resolved by index, on recomputed
   distances, as the reference does;
 * *all pairs within reach* (``max_neighbours = None``): an STRtree over each agent's swept box (its
@@ -91,24 +91,29 @@ def _nearest(q: F64, n: int, m: int, bound_m: float) -> tuple[I64, I64]:
     ``m`` nearest to ``i`` by squared distance ``dx*dx + dy*dy``, ties to the lower index. Points beyond
     ``bound_m`` may be left out (they are never needed: see :func:`neighbour_pairs`).
 
-    One ``cKDTree`` per group gives the ``m + 2`` nearest (self included). Where self comes first and
-    the ``(m + 1)``-th other point is clearly farther than the ``m``-th (relative gap 1e-9, far above the
-    rounding of either distance) the tree's ``m`` nearest are the exact set; the other rows (ties,
-    coincident points) are redone by brute force over their group with the exact order."""
+    One ``cKDTree`` over all groups, each group shifted along x by more than ``bound_m`` past the previous
+    one, so that a query bounded by ``bound_m`` never reaches another group, gives the ``m + 2`` nearest
+    (self included) of every point in one call. Where self comes first and the ``(m + 1)``-th other point
+    is clearly farther than the ``m``-th (relative gap 1e-9, plus the rounding of the shifted coordinates)
+    the tree's ``m`` nearest are the exact set; the other rows (ties, coincident points) are redone by brute
+    force over their group with the exact order."""
     total = q.shape[0]
     kq = min(m + 2, n)
-    dist = np.empty((total, kq))
-    nb = np.empty((total, kq), dtype=np.int64)
-    for g0 in range(0, total, n):
-        qg = q[g0:g0 + n]
-        d_g, nb_g = cKDTree(qg).query(qg, k=kq, distance_upper_bound=bound_m)
-        dist[g0:g0 + n] = d_g.reshape(n, kq)
-        nb[g0:g0 + n] = nb_g.reshape(n, kq)
+    groups = total // n
+    span = float(q[:, 0].max() - q[:, 0].min()) if total else 0.0
+    shift = np.repeat(np.arange(groups, dtype=np.float64) * (span + 2.0 * bound_m + 1.0), n)
+    shifted = np.column_stack([q[:, 0] + shift, q[:, 1]])
+    d_all, nb_all = cKDTree(shifted).query(shifted, k=kq, distance_upper_bound=bound_m)
+    dist = d_all.reshape(total, kq)
+    nb = nb_all.reshape(total, kq)
+    group0 = (np.arange(total) // n * n)[:, None]
+    nb = np.where(nb < total, nb - group0, n)  # index within the group; n: no neighbour within the bound
+    slack = 8.0 * np.finfo(np.float64).eps * float(np.abs(shifted).max() + 1.0)  # rounding of the shift
     own = np.arange(total) % n
     j = nb[:, 1:m + 1]
     sure = (nb[:, 0] == own) & (dist[:, 1] > 0)
     if kq == m + 2:  # else (n <= m + 1) the tree returned every point
-        sure &= ~np.isfinite(dist[:, m]) | (dist[:, m + 1] > dist[:, m] * (1.0 + 1e-9))
+        sure &= ~np.isfinite(dist[:, m]) | (dist[:, m + 1] > dist[:, m] * (1.0 + 1e-9) + slack)
     j = np.where(j < n, j, n)
     for r in np.flatnonzero(~sure).tolist():
         g0 = r - r % n

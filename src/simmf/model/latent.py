@@ -194,6 +194,10 @@ def select_beam(
     return select_beam_by(rank, seq_of, width, min_hamming, num_random, generator)
 
 
+#: Joint-mode selection rules of :func:`select_beam_by` (``LatentConfig.eval_selection``).
+SELECTION_RULES: tuple[str, ...] = ("hamming", "coverage", "prefix")
+
+
 def select_beam_by(
     rank: Tensor,
     seq_of: Callable[[Tensor], Tensor],
@@ -218,21 +222,27 @@ def select_beam_by(
       ``steps * slots`` (step-major, :meth:`SIMMF._candidate_seq`'s layout) with ``slots`` given. With a
       near-uniform prior the Hamming rule's top picks differ in one or two agents only, so each agent sees
       few of its own categories; coverage hands every agent a new one with each pick while it can.
+    * ``"prefix"``: coverage of own latent *prefixes*, earliest latent step first: repeatedly take the
+      candidate that gives the most slots a new own latent at the first step, then (as the tie-break) the
+      most a new own prefix of the first two steps, and so on (ties to the better rank). With per-second
+      latents the first step moves the endpoint most (``simmf diagnose-latents``' flip shifts), while two
+      sequences that differ only late end close together; ``"coverage"`` counts them as new all the same.
+      With one latent step it equals ``"coverage"``.
 
     Then ``num_random`` uniformly random remaining valid candidates.
 
     Returns ``(index [G, width + num_random]`` into ``F``, ``ok [G, width + num_random]`` bool); a slot
     without a valid candidate repeats the first pick with ``ok = False``.
     """
-    if rule not in ("hamming", "coverage"):
-        raise ValueError(f"select_beam_by: rule must be 'hamming' or 'coverage', got {rule!r}")
+    if rule not in SELECTION_RULES:
+        raise ValueError(f"select_beam_by: rule must be one of {list(SELECTION_RULES)}, got {rule!r}")
     with torch.no_grad():
         g, f = rank.shape
         pool = min(f, max(3 * width, width + 8, pool_size))
         top_s, top_i = torch.topk(rank, pool, dim=1)
         top_seq = seq_of(top_i)  # [G, pool, D]
-        if rule == "coverage":
-            picks, oks = _coverage_picks(top_seq, torch.isfinite(top_s), width, slots)
+        if rule in ("coverage", "prefix"):
+            picks, oks = _coverage_picks(top_seq, torch.isfinite(top_s), width, slots, prefix=rule == "prefix")
             return _finish_selection(rank, top_i, picks, oks, num_random, generator)
         d = top_seq.shape[-1]
         # pairwise Hamming distances in the pool via one-hot agreement counts: D - <onehot_a, onehot_b>
@@ -256,26 +266,34 @@ def select_beam_by(
         return _finish_selection(rank, top_i, picks, oks, num_random, generator)
 
 
-def _coverage_picks(top_seq: Tensor, valid: Tensor, width: int, slots: int) -> tuple[np.ndarray, np.ndarray]:
-    """The ``"coverage"`` rule of :func:`select_beam_by` on a rank-ordered pool: ``top_seq [G, P, S * n]``
-    (``n = slots``), ``valid [G, P]`` -> ``(picks [G, width]`` pool positions, ``ok [G, width])``."""
+def _coverage_picks(top_seq: Tensor, valid: Tensor, width: int, slots: int,
+                    prefix: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The ``"coverage"`` (``prefix`` False) or ``"prefix"`` rule of :func:`select_beam_by` on a rank-ordered
+    pool: ``top_seq [G, P, S * n]`` (``n = slots``), ``valid [G, P]`` -> ``(picks [G, width]`` pool
+    positions, ``ok [G, width])``."""
     g, p, d = top_seq.shape
     if slots <= 0 or d % slots:
         raise ValueError(f"coverage selection needs the clique slot count dividing the sequence length {d}, "
                          f"got slots={slots}")
     own = top_seq.reshape(g, p, d // slots, slots).cpu().numpy()  # [G, P, S, n]
+    steps = own.shape[2]
+    # fresh[..., s, :]: the candidate's own latents of steps 0..s at a slot differ from every pick's; the
+    # coverage rule looks at the whole sequence only (s = S - 1), the prefix rule at every s, weighted so
+    # that one more fresh slot at an earlier step outweighs any number at the later ones
+    levels = range(steps) if prefix else range(steps - 1, steps)
+    weight = np.array([(slots + 1) ** (steps - 1 - s) for s in levels], dtype=np.int64)
     avail = valid.cpu().numpy().copy()
-    fresh = np.ones((g, p, slots), dtype=bool)  # candidate's own sequence at a slot differs from every pick's
+    fresh = np.ones((g, p, len(weight), slots), dtype=bool)
     rows = np.arange(g)
     picks = np.zeros((g, width), dtype=np.int64)
     oks = np.zeros((g, width), dtype=bool)
     for w in range(width):
-        gain = np.where(avail, fresh.sum(-1), -1)  # [G, P]; the pool is rank-ordered: argmax = best-ranked tie
+        gain = np.where(avail, (fresh.sum(-1) * weight).sum(-1), -1)  # [G, P]; rank-ordered: argmax = best tie
         pick = gain.argmax(1)
         ok = avail[rows, pick]
         avail[rows, pick] &= ~ok
-        same = (own == own[rows, pick][:, None]).all(2)  # [G, P, n]: same own sequence as the new pick
-        fresh &= ~(same & ok[:, None, None])
+        same = np.logical_and.accumulate(own == own[rows, pick][:, None], axis=2)  # [G, P, S, n] same prefix
+        fresh &= ~(same[:, :, list(levels)] & ok[:, None, None, None])
         picks[:, w] = pick
         oks[:, w] = ok
     return picks, oks

@@ -247,7 +247,7 @@ class SIMMF(nn.Module):
     # ------------------------------------------------------------------ encoding
     def with_mode_selection(self, rule: str, pool: int | None = None) -> SIMMF:
         """Choose the inference-time joint-mode selection (``latent.eval_selection``: ``"hamming"``, ScePT's,
-        or ``"coverage"``; ``pool``: ``latent.eval_pool``) of this model in place and return it. Only which
+        ``"coverage"`` or ``"prefix"``; ``pool``: ``latent.eval_pool``) of this model in place and return it. Only which
         modes are decoded at inference changes: no weight, and nothing of training."""
         la = dataclasses.replace(self.config.latent, eval_selection=rule,
                                  eval_pool=self.config.latent.eval_pool if pool is None else int(pool))
