@@ -226,6 +226,50 @@ def demo_before(results: Path) -> str:
     return render_table(recs, rows, cols)
 
 
+SELECTION_COLUMNS: dict[str, tuple[tuple[str, str], ...]] = {
+    "demo": (("minADE_5", "min_ade_5"), ("minFDE_5", "min_fde_5"), ("minADE_10", "min_ade_10"),
+             ("FDE@4s (best of 3)", "fde3@4s")),
+    "interaction": (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"), ("FDE@3s (best of 3)", "fde3@3s")),
+}
+
+
+SELECTION_PROTOCOL: dict[str, str] = {
+    "demo": "10 modes decoded; Hamming is the demo's own evaluation (pool 3N), prefix scans the 256 best-ranked "
+            "candidates",
+    "interaction": "3 modes decoded, every rule scanning the 256 best-ranked candidates",
+}
+
+
+def selection(results: Path, name: str) -> str:
+    """The same trained checkpoints (3 seeds) under the inference-time joint-mode selections
+    (``results/diagnostics/<name>_selection.json``, methods ``<preset>+<rule>``, written by ``simmf records``
+    from per-seed ``simmf evaluate --mode-selection RULE`` runs), one row per preset and rule, with the verdict
+    of each rule against Hamming where the gap exceeds the combined std."""
+    path = results / "diagnostics" / f"{name}_selection.json"
+    if not path.is_file():
+        return f"- No {name} selection records."
+    recs = [r for r in read_records(path) if "+" in r.method and r.modes == "joint"]
+    order = {"hamming": 0, "coverage": 1, "prefix": 2}
+    methods = sorted({r.method for r in recs}, key=lambda m: (m.split("+")[0] != "simmf", m.split("+")[0],
+                                                              order.get(m.split("+")[1], 9)))
+    rows = [(f"`{m.split('+')[0]}`, {m.split('+')[1]}", {"method": m}) for m in methods]
+    cols = [(c, {"metric": mt}) for c, mt in SELECTION_COLUMNS[name]]
+    table = render_table(recs, rows, cols)
+    metric = SELECTION_COLUMNS[name][-1][1]
+    notes = []
+    for m in methods:
+        preset, rule = m.split("+")
+        base = _one(recs, method=f"{preset}+hamming", metric=metric)
+        if rule != "hamming" and base is not None:
+            notes.append(f"`{preset}` {rule} against Hamming, {SELECTION_COLUMNS[name][-1][0]}: "
+                         f"{_gap(_one(recs, method=m, metric=metric), base)}")
+    seeds = max((len(r.seeds) for r in recs), default=0)
+    return (f"{table}\n\n*{seeds} training seeds (mean ± sample std) of `results/{name}.json`'s runs, each "
+            f"checkpoint evaluated once per rule; {SELECTION_PROTOCOL[name]}; a model with one latent step "
+            "(`scept`, `wo_T`) has the same modes under prefix and coverage; command: `"
+            + "`, `".join(sorted({r.command for r in recs})) + "`.*\n\n" + "\n".join(f"- {n}." for n in notes))
+
+
 def _verdict(ours: Record, ref: float, tol: float = 0.05) -> str:
     r = ours.value / ref
     return f"within {100 * tol:.0f} % ({r:.2f}×)" if abs(r - 1) <= tol else (
@@ -359,6 +403,8 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_calibration": eth_ucy_calibration,
     "eth_ucy_variants": eth_ucy_variants,
     "demo": demo,
+    "demo_selection": lambda r: selection(r, "demo"),
+    "interaction_selection": lambda r: selection(r, "interaction"),
 }
 
 

@@ -247,7 +247,7 @@ def evaluate(
     modes: Annotated[int, typer.Option(help="modes per clique (N)")] = 10,
     baselines: Annotated[str, typer.Option(help="comma list of kinematic baselines (cv, ctrv) or ''")] = "cv,ctrv",
     pictures: Annotated[int, typer.Option(help="scene pictures to draw")] = 3,
-    mode_selection: Annotated[str | None, typer.Option(help="joint-mode selection at inference: hamming (ScePT's) "
+    mode_selection: Annotated[str | None, typer.Option(help="joint-mode selection at inference: hamming (ScePT's), "
                                                             "coverage or prefix (default: each checkpoint's)")] = None,
     selection_pool: Annotated[int | None, typer.Option(help="best-ranked candidates the selection scans")] = None,
 ) -> None:
@@ -278,6 +278,45 @@ def evaluate(
     ev = run(fcs, ds, split, hist, horizon, stride, max_samples, keep_samples=pictures)
     path = write_report(ev, out, ds)
     typer.echo(f"wrote {path}")
+
+
+@app.command()
+@user_errors
+def records(
+    metrics: Annotated[list[Path], typer.Argument(help="metrics.json of each training seed's run (simmf evaluate "
+                                                       "or ablate), same protocol")],
+    results: Annotated[Path, typer.Option(help="results JSON to merge the records into")],
+    benchmark: Annotated[str, typer.Option(help="the records' benchmark field (e.g. demo)")],
+    suffix: Annotated[str, typer.Option(help="appended to every method name (e.g. '+prefix')")] = "",
+) -> None:
+    """One record per number, mean ± std over the given per-seed metrics.json files (e.g. seeds evaluated
+    with another --mode-selection), merged into a results JSON for the README renderer."""
+    import json
+    import sys
+
+    from simmf.evaluation.ablation import ablation_records
+    from simmf.evaluation.results import merge_records
+
+    evs = []
+    for m in metrics:
+        try:
+            ev = json.loads(m.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise ValueError(f"{m}: cannot read a metrics.json ({e})") from None
+        if not isinstance(ev, dict) or not isinstance(ev.get("results"), dict) or "protocol" not in ev:
+            raise ValueError(f"{m}: not a simmf metrics.json (expected the fields 'results' and 'protocol')")
+        ev["results"] = {f"{k}{suffix}": v for k, v in ev["results"].items()}
+        ev["training"] = {f"{k}{suffix}": v for k, v in ev.get("training", {}).items()}
+        evs.append(ev)
+    if not evs:
+        raise ValueError("give at least one metrics.json")
+    for m, ev in zip(metrics, evs, strict=True):
+        if set(ev["results"]) != set(evs[0]["results"]) or ev["protocol"] != evs[0]["protocol"]:
+            raise ValueError(f"{m}: methods or protocol differ from {metrics[0]}'s; the seeds must share both")
+    recs = ablation_records(evs, benchmark, str(evs[0]["protocol"].get("split", "test")),
+                            " ".join(["simmf", *sys.argv[1:]]))
+    merge_records(results, recs)
+    typer.echo(f"merged {len(recs)} records into {results}")
 
 
 @app.command()

@@ -171,7 +171,8 @@ def run_seeded_ablation(data_root: str | Path, out_dir: str | Path, variants: Se
 def ablation_records(evs: Sequence[dict[str, Any]], benchmark: str, split: str, command: str = "",
                      metrics: Sequence[str] = ABLATION_METRICS) -> list[Any]:
     """One :class:`~simmf.evaluation.results.Record` per (forecaster, metric): mean ± std over the seeded
-    runs ``evs`` (kinematic baselines: one value, ``modes = "single"``)."""
+    runs ``evs`` (kinematic baselines: one value, ``modes = "single"``; a model evaluated without its training
+    record, e.g. by ``simmf evaluate``, has ``modes = "joint"`` and no training fields)."""
     import datetime
 
     from simmf.evaluation.results import from_seeds
@@ -180,13 +181,14 @@ def ablation_records(evs: Sequence[dict[str, Any]], benchmark: str, split: str, 
     recs = []
     for name in evs[0]["results"]:
         tr = evs[0].get("training", {}).get(name)
+        joint = bool(tr) or int(evs[0]["results"][name].get("num_modes", 1)) > 1  # a model, trained here or not
         walls = [e["training"][name]["wall_time_s"] for e in evs if name in e.get("training", {})]
         for metric in metrics:
             if metric not in evs[0]["results"][name]:
                 continue
             recs.append(from_seeds(
                 [e["results"][name][metric] for e in evs], benchmark=benchmark, split=split, method=name,
-                modes="joint" if tr else "single", metric=metric,
+                modes="joint" if joint else "single", metric=metric,
                 scored_agents=int(evs[0]["protocol"]["scored_agents"]), train_steps=tr["steps"] if tr else None,
                 train_wall_s=sum(walls) / len(walls) if walls else None, threads=tr["threads"] if tr else None,
                 date=date, command=command))
