@@ -349,3 +349,32 @@ def test_flip_hypotheses_change_one_slot_at_one_step() -> None:
     diff = (h != top[:, None]).sum((-1, -2))
     assert (diff == 1).all()  # every hypothesis differs from the top sequence in exactly one place
     assert h[0, 0].tolist() == [[1, 1], [2, 0]] and h[0, 3].tolist() == [[0, 1], [1, 0]]
+
+
+def test_records_cli_collects_seeds_and_refuses_mismatches(tmp_path: Path) -> None:
+    from simmf.evaluation.results import read_records
+
+    proto = {"split": "test", "scored_agents": 7}
+    files = []
+    for k, v in enumerate((1.0, 2.0, 4.5)):
+        f = tmp_path / f"m{k}.json"
+        f.write_text(json.dumps({"protocol": proto, "results": {
+            "simmf": {"num_modes": 10, "min_ade_1": v, "fde3@4s": 2 * v}, "constant_velocity": {"min_ade_1": 3.0}}}))
+        files.append(str(f))
+    out = tmp_path / "r.json"
+    r = runner.invoke(app, ["records", *files, "--results", str(out), "--benchmark", "demo", "--suffix", "+prefix"])
+    assert r.exit_code == 0, r.output
+    recs = {(x.method, x.metric): x for x in read_records(out)}
+    a = recs[("simmf+prefix", "min_ade_1")]
+    assert a.value == pytest.approx(2.5) and a.std == pytest.approx(np.std([1.0, 2.0, 4.5], ddof=1))
+    assert a.seeds == (1.0, 2.0, 4.5) and a.modes == "joint" and a.scored_agents == 7 and a.split == "test"
+    assert recs[("constant_velocity+prefix", "min_ade_1")].modes == "single"
+    assert recs[("simmf+prefix", "fde3@4s")].value == pytest.approx(5.0)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"results": {}}))
+    r = runner.invoke(app, ["records", files[0], str(bad), "--results", str(out), "--benchmark", "demo"])
+    assert r.exit_code != 0 and "bad.json" in r.output and "protocol" in r.output
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"protocol": {**proto, "scored_agents": 8}, "results": {"simmf": {}}}))
+    r = runner.invoke(app, ["records", files[0], str(other), "--results", str(out), "--benchmark", "demo"])
+    assert r.exit_code != 0 and "other.json" in r.output and "differ" in r.output
