@@ -55,7 +55,10 @@ def test_validation_reports_the_evaluators_min_ade_5(dataset: Path) -> None:
     val = CliqueSampleDataset(str(dataset), split, model.config, tc.clique_config(), stride)
     trainer = L.Trainer(accelerator="cpu", logger=False, enable_progress_bar=False, enable_model_summary=False,
                         enable_checkpointing=False)
-    got = trainer.validate(module, make_loader(val, 3, False, 0), verbose=False)[0]["val/min_ade_5"]
+    # one sample per batch, as the evaluator predicts: with a near-flat prior, batching several samples changes
+    # float32 rounding enough to flip near-tied joint modes (0.61036 against 0.61051 m with 3 per batch); the
+    # epoch value still aggregates many batches, weighted by their scored agents
+    got = trainer.validate(module, make_loader(val, 1, False, 0), verbose=False)[0]["val/min_ade_5"]
     assert np.isfinite(want) and got == pytest.approx(want, rel=1e-5)
 
 
