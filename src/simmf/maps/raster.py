@@ -85,6 +85,40 @@ def _patch_world_points(origins: F64, headings: F64, size_px: int, resolution_m:
     return agent_to_world(local, origins, headings).reshape(len(origins), size_px, size_px, 2)  # [A, K, K, 2]
 
 
+def _valid_polygons(rings: Sequence[NDArray[np.floating]]) -> NDArray[np.object_]:
+    """``make_valid`` polygons of the rings ``[k_i, 2]`` (m), built in one vectorised call each."""
+    if not rings:
+        return np.zeros(0, dtype=object)
+    coords = np.concatenate([np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in rings])
+    idx = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    closed = shapely.linearrings(coords, indices=idx)
+    return np.asarray(shapely.make_valid(shapely.polygons(closed)), dtype=object)
+
+
+def _lane_polygons(vmap: VectorMap, lane_half_width_m: float) -> NDArray[np.object_]:
+    """One drivable polygon per lane: the ring of its left and right boundaries (made valid), or, without both
+    boundaries or where that ring has no area, its centerline buffered by ``lane_half_width_m`` (flat caps)."""
+    lanes = vmap.lanes
+    out = np.empty(len(lanes), dtype=object)
+    ringed, rings = [], []
+    for i, ln in enumerate(lanes):
+        if ln.left_boundary is not None and ln.right_boundary is not None:
+            ring = np.concatenate([ln.left_boundary, ln.right_boundary[::-1]])
+            if len(ring) >= 3:
+                ringed.append(i)
+                rings.append(ring)
+    if ringed:
+        polys = _valid_polygons(rings)
+        good = ~shapely.is_empty(polys) & (shapely.area(polys) > 0)
+        out[np.asarray(ringed)[good]] = polys[good]
+    rest = [i for i in range(len(lanes)) if out[i] is None]
+    if rest:
+        lines = shapely.linestrings(np.concatenate([lanes[i].centerline for i in rest]),
+                                    indices=np.repeat(np.arange(len(rest)), [len(lanes[i].centerline) for i in rest]))
+        out[np.asarray(rest)] = shapely.buffer(lines, lane_half_width_m, cap_style="flat")
+    return out
+
+
 def channel_geometries(
     vmap: VectorMap,
     channels: Sequence[str] = CHANNELS,
@@ -96,18 +130,8 @@ def channel_geometries(
     for ch in channels:
         geoms: list[shapely.Geometry] = []
         if ch == "drivable":
-            for ln in vmap.lanes:
-                poly = None
-                if ln.left_boundary is not None and ln.right_boundary is not None:
-                    ring = np.concatenate([ln.left_boundary, ln.right_boundary[::-1]])
-                    if len(ring) >= 3:
-                        poly = shapely.make_valid(shapely.polygons(ring))
-                        if poly.is_empty or poly.area <= 0:
-                            poly = None
-                if poly is None:
-                    poly = shapely.buffer(shapely.linestrings(ln.centerline), lane_half_width_m, cap_style="flat")
-                geoms.append(poly)
-            geoms += [shapely.make_valid(shapely.polygons(e.polygon)) for e in vmap.drivable_areas]
+            geoms += list(_lane_polygons(vmap, lane_half_width_m))
+            geoms += list(_valid_polygons([e.polygon for e in vmap.drivable_areas]))
         elif ch in ("road_divider", "lane_divider"):
             kinds = ROAD_DIVIDER_KINDS if ch == "road_divider" else LANE_DIVIDER_KINDS
             lines = [d.polyline for d in vmap.dividers if d.kind in kinds]
@@ -115,9 +139,9 @@ def channel_geometries(
                 geoms += list(shapely.buffer(np.array([shapely.linestrings(ln) for ln in lines], dtype=object),
                                               divider_half_width_m))
         elif ch == "crosswalk":
-            geoms += [shapely.make_valid(shapely.polygons(e.polygon)) for e in vmap.crosswalks]
+            geoms += list(_valid_polygons([e.polygon for e in vmap.crosswalks]))
         elif ch == "walkway":
-            geoms += [shapely.make_valid(shapely.polygons(e.polygon)) for e in vmap.walkways]
+            geoms += list(_valid_polygons([e.polygon for e in vmap.walkways]))
         else:
             raise ValueError(f"unknown raster channel {ch!r}; expected one of {list(CHANNELS)}")
         out.append(np.array(geoms, dtype=object))
