@@ -72,6 +72,9 @@ DATA = HERE.parent.parent / "shared" / "data"
 MAPS = ("DR_USA_Intersection_MA", "DR_USA_Intersection_GL", "DR_USA_Roundabout_FT")
 STRONG_ALPHA = 2.0
 TARGETS_MS = {200: 10.0, 1000: 100.0, 3000: 500.0}
+MAX_EXPONENT = 1.2  # growth of the all-criteria time from 200 agents up
+MIN_REFERENCE_SPEEDUP = 50.0  # fast path against the per-pair reference ...
+REFERENCE_TARGET_AGENTS = 200  # ... at this many agents
 CONFIGS: dict[str, CliqueConfig] = {"distance": CliqueConfig.preset("scept"), "all": CliqueConfig()}
 #: (adapter, folder under --data, splits or None for all)
 Args = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, VectorMap | None, float]
@@ -428,7 +431,43 @@ def markdown(report: dict[str, Any]) -> str:
                             f"{min(r.get('kept_share_vs_all_pairs', 1.0) for r in rs):.3f} |" if bounded else ""))
     for s in report.get("real_skipped", []):
         lines.append(f"- skipped {s}")
+    verdicts = target_verdicts(report)
+    if verdicts:
+        lines += ["", "Targets (all criteria, 1 thread" + (", CPU time" if cpu else "") + "):", "",
+                  *[f"- {v}" for v in verdicts]]
     return "\n".join(lines)
+
+
+def target_verdicts(report: dict[str, Any]) -> list[str]:
+    """One sentence per target of the sweep (time at 200 / 1,000 / 3,000 agents, growth exponent, speed-up
+    against the per-pair reference), each with the measured range over the maps and how many maps meet it."""
+    rows = report["rows"]
+    cpu = all("cpu_s" in r for r in rows)
+    out = []
+
+    def met(vals: dict[str, float], ok: Callable[[float], bool]) -> str:
+        n = sum(ok(v) for v in vals.values())
+        return "met on every map" if n == len(vals) else ("met on no map" if n == 0 else f"met on {n} of {len(vals)}")
+
+    for n, tgt in sorted((int(k), v) for k, v in report.get("targets_ms", {}).items()):
+        vals = {r["map"]: 1e3 * (r["cpu_s"] if cpu else r["time_s"])["all"] for r in rows if r["agents"] == n}
+        if vals:
+            out.append(f"{n:,} agents, ≤ {tgt:g} ms: {min(vals.values()):.1f}–{max(vals.values()):.1f} ms "
+                       f"({met(vals, lambda v, t=tgt: v <= t)}).")
+    key = "all_cpu" if cpu else "all"
+    ex = {m: e[key] for m, e in report.get("exponents", {}).items() if e.get(key) is not None}
+    if ex:
+        out.append(f"Growth exponent from 200 agents up, ≤ {MAX_EXPONENT:g}: {min(ex.values()):.2f}–"
+                   f"{max(ex.values()):.2f} ({met(ex, lambda v: v <= MAX_EXPONENT)}).")
+    sk = "speedup_vs_reference_cpu" if cpu else "speedup_vs_reference"
+    sp = {r["map"]: r[sk] for r in rows if sk in r and r["agents"] == REFERENCE_TARGET_AGENTS}
+    if sp:
+        eq = all(r["reference_equal"] for r in rows if "reference_equal" in r)
+        out.append(f"Speed-up against the per-pair reference at {REFERENCE_TARGET_AGENTS} agents, ≥ "
+                   f"{MIN_REFERENCE_SPEEDUP:g}×: {min(sp.values()):.0f}–{max(sp.values()):.0f}× "
+                   f"({met(sp, lambda v: v >= MIN_REFERENCE_SPEEDUP)}); results "
+                   + ("equal to the reference on every map." if eq else "**not equal** to the reference."))
+    return out
 
 
 def plot(report: dict[str, Any], out: Path) -> Path:

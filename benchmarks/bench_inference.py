@@ -275,6 +275,31 @@ def _predictor_call(pred: Any, scene: Scene, t: int) -> dict[str, float]:
     return {**{k: float(v) for k, v in out.timings.items()}, "total_ms": wall, "agents": float(len(out.agent_ids))}
 
 
+def model_gflop(pred: Any, scene: Scene, t: int) -> float:
+    """Floating-point operations (GFLOP) of the torch work in one ``pred.predict(scene, t)``: matrix
+    products, convolutions and the recurrent cells, as counted by ``torch.utils.flop_counter`` (the
+    elementwise work is not counted, so this is a lower bound)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        pred.predict(scene, t)
+    return counter.get_total_flops() / 1e9
+
+
+def gemm_gflops(rows: int = 2048, inner: int = 196, cols: int = 384, repeats: int = 50) -> float:
+    """This core's measured float32 matrix-product rate (GFLOP/s) on a GRU-gate-sized product
+    ``[rows, inner] x [inner, cols]`` (median of ``repeats``): the best the model's products can run at."""
+    a, b = torch.randn(rows, inner), torch.randn(inner, cols)
+    for _ in range(5):
+        a @ b
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        a @ b
+        ts.append(time.perf_counter() - t0)
+    return 2.0 * rows * inner * cols / statistics.median(ts) / 1e9
+
+
 def busiest_t(scene: Scene, history: int) -> int:
     """The timestep with the most valid agents among those with a full history window before them."""
     counts = scene.valid.sum(axis=0)
@@ -312,6 +337,7 @@ def online_latency(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list
         notes.append(f"online: {root} not present, no real snapshot")
     snapshots.append(("synthetic town, 256 agents", lambda: make_scene(256, args.seed)[0],
                       lambda: make_scene(16, args.seed + 1)[0]))
+    rate = gemm_gflops()
     rows = []
     for name, load, load_warm in snapshots:
         warm = load_warm()
@@ -322,9 +348,11 @@ def online_latency(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list
         first = _predictor_call(pred, scene, t)
         calls = [_predictor_call(pred, scene, t) for _ in range(args.repeats)]
         steady = {k: statistics.median(c[k] for c in calls) for k in calls[0]}
+        gflop = model_gflop(pred, scene, t)
         rows.append({"snapshot": name, "tracks": scene.num_agents, "t": t, "agents": int(first["agents"]),
                      "modes": 10, "first_call": first, "steady": steady,
-                     "steady_min_total_ms": min(c["total_ms"] for c in calls)})
+                     "steady_min_total_ms": min(c["total_ms"] for c in calls), "model_gflop": gflop,
+                     "gemm_gflops": rate, "model_floor_ms": 1e3 * gflop / rate})
         print(f"[bench_inference] online {name}: {int(first['agents'])} agents, first {first['total_ms']:.1f} ms, "
               f"steady {steady['total_ms']:.1f} ms", file=sys.stderr, flush=True)
     return rows, notes
@@ -340,13 +368,21 @@ def online_markdown(result: dict[str, Any]) -> str:
              "| snapshot | tracks | agents predicted | call | cliques ms | batch ms | model ms | total ms "
              "| target ms |",
              "|---|---|---|---|---|---|---|---|---|"]
+    floors = []
     for r in rows:
+        if "model_gflop" in r:
+            floors.append(f"{r['snapshot']}: {r['model_gflop']:.2f} GFLOP per call, at least "
+                          f"{r['model_floor_ms']:.0f} ms at {r['gemm_gflops']:.0f} GFLOP/s")
         for call, key, tgt in (("first call, new map", "first_call", ONLINE_TARGETS_MS["first"]),
                                ("steady state", "steady", ONLINE_TARGETS_MS["steady"])):
             c = r[key]
             lines.append(f"| {r['snapshot']} (t={r['t']}) | {r['tracks']} | {r['agents']} | {call} | "
                          f"{c['cliques_ms']:.1f} | {c['batch_ms']:.1f} | {c['model_ms']:.1f} | {c['total_ms']:.1f} | "
                          f"{tgt:g} |")
+    if floors:
+        lines += ["", "Model floor (matrix products, convolutions and recurrent cells counted by "
+                  "`torch.utils.flop_counter`, at this core's measured float32 matrix-product rate): "
+                  + "; ".join(floors) + "."]
     return "\n".join(lines)
 
 

@@ -199,3 +199,23 @@ def test_readme_blocks_are_regenerated_from_the_results() -> None:
     assert "old table" not in new and "| M | 200 | 2,000 |" in new
     assert new.endswith("<!-- /bench:cliques -->\nmiddle\n<!-- bench:nothing -->x")
     assert run_all.readme_blocks(new, res)[0] == new  # idempotent
+
+
+def test_clique_target_verdicts_count_the_maps_that_meet_each_target() -> None:
+    import bench_cliques
+
+    def row(m: str, n: int, cpu_ms: float, **kw: Any) -> dict[str, Any]:
+        return {"map": m, "agents": n, "cpu_s": {"all": cpu_ms / 1e3}, "time_s": {"all": 1.0}, **kw}
+
+    report = {"targets_ms": {"200": 10.0, "1000": 100.0},
+              "rows": [row("A", 200, 8.0, speedup_vs_reference_cpu=60.0, reference_equal=True),
+                       row("B", 200, 20.0, speedup_vs_reference_cpu=40.0, reference_equal=True),
+                       row("A", 1000, 90.0), row("B", 1000, 99.0)],
+              "exponents": {"A": {"all_cpu": 1.3}, "B": {"all_cpu": 1.25}}}
+    v = bench_cliques.target_verdicts(report)
+    assert v[0] == "200 agents, ≤ 10 ms: 8.0–20.0 ms (met on 1 of 2)."
+    assert v[1] == "1,000 agents, ≤ 100 ms: 90.0–99.0 ms (met on every map)."
+    assert v[2].startswith("Growth exponent from 200 agents up, ≤ 1.2: 1.25–1.30 (met on no map)")
+    assert "40–60× (met on 1 of 2); results equal to the reference on every map." in v[3]
+    report["rows"][1]["reference_equal"] = False
+    assert "**not equal**" in bench_cliques.target_verdicts(report)[3]

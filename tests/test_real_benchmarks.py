@@ -109,6 +109,32 @@ def test_nuscenes_mini_benchmark_end_to_end(tmp_path: Path) -> None:
     assert (tmp_path / "fde_vs_horizon.png").stat().st_size > 0
 
 
+def test_nuscenes_mini_seeds_run_apart_then_collected(tmp_path: Path) -> None:
+    """``only_seed=k`` trains seed k alone (parallel processes); the call without it reuses both seeds."""
+    from simmf.evaluation.results import read_records, select
+
+    root = shared_data_dir("nuscenes-mini-scenarionet")
+    kw: dict = {"eval_stride": 16, "max_eval_samples": 6, "progress": False, "seeds": 2}
+    one = run_dataset_benchmark("nuscenes-mini", root, tmp_path, ["scept"], ["trainer.max_steps=2"], only_seed=1,
+                                **kw)
+    assert "training seed 1" in one["markdown"]
+    assert not (tmp_path / "seed0").exists() and (tmp_path / "seed1" / "metrics.json").is_file()
+    assert not (tmp_path / "nuscenes-mini.json").exists()  # the tables wait for every seed
+    run_dataset_benchmark("nuscenes-mini", root, tmp_path, ["scept"], ["trainer.max_steps=2"], only_seed=0, **kw)
+    seed_fde = [json.loads((tmp_path / f"seed{k}" / "metrics.json").read_text())["results"]["scept"]["fde3@4s"]
+                for k in (0, 1)]
+    stamp = (tmp_path / "seed1" / "metrics.json").stat().st_mtime_ns
+    results = tmp_path / "nuscenes_mini.json"
+    # the collecting call reuses both seeds: a training override that would change them is not applied
+    run_dataset_benchmark("nuscenes-mini", root, tmp_path, ["scept"], ["trainer.max_steps=3"], results=results,
+                          command="test", **kw)
+    assert (tmp_path / "seed1" / "metrics.json").stat().st_mtime_ns == stamp
+    (rec,) = select(read_records(results), method="scept", modes="joint", metric="fde3@4s")
+    assert rec.seeds == pytest.approx(tuple(seed_fde)) and rec.train_steps == 2
+    with pytest.raises(ValueError, match=r"only_seed must be in 0\.\.1"):
+        run_dataset_benchmark("nuscenes-mini", root, tmp_path, ["scept"], only_seed=2, **kw)
+
+
 def test_eth_ucy_benchmark_end_to_end_seeds_records_and_reuse(tmp_path: Path) -> None:
     from simmf.evaluation.results import read_records, select
 

@@ -369,6 +369,9 @@ def benchmark(
     reuse_checkpoints: Annotated[bool, typer.Option(help="eth-ucy: evaluate finished runs in OUT instead of "
                                                          "training again")] = False,
     seeds: Annotated[int, typer.Option(help="train each variant with seeds 0..N-1 (mean ± std)")] = 1,
+    only_seed: Annotated[int | None, typer.Option(
+        help="interaction / nuscenes-mini: run seed K of --seeds alone into OUT/<name>/seed<K> (seeds as parallel "
+             "processes; the same command without it then reuses them and writes the tables)")] = None,
     learning_curve: Annotated[bool, typer.Option(help="eth-ucy: also score seed 0's kept step checkpoints")] = False,
     results: Annotated[Path | None, typer.Option(help="merge one record per number into this results JSON "
                                                       "(e.g. results/eth_ucy.json)")] = None,
@@ -390,6 +393,8 @@ def benchmark(
     _require_positive(eval_stride=eval_stride)
     key = name.replace("_", "-").lower()
     var = [v.strip() for v in variants.split(",") if v.strip()] if variants else None
+    if only_seed is not None and key not in DATASET_BENCHMARKS:
+        raise ValueError(f"--only-seed applies to {', '.join(DATASET_BENCHMARKS)}, not {name!r}")
     if key == "eth-ucy":
         res = run_eth_ucy(root, out / "eth_ucy", [s.strip() for s in scenes.split(",") if s.strip()],
                           var or ["simmf", "scept"], list(overrides or []), per_agent_modes=per_agent,
@@ -399,7 +404,7 @@ def benchmark(
     elif key in DATASET_BENCHMARKS:
         res = run_dataset_benchmark(key, root, out / key.replace("-", "_"), var or list(VARIANTS),
                                     list(overrides or []), eval_stride=eval_stride, seeds=seeds, results=results,
-                                    command=" ".join(["simmf", *sys.argv[1:]]))
+                                    command=" ".join(["simmf", *sys.argv[1:]]), only_seed=only_seed)
     else:
         raise ValueError(f"unknown benchmark {name!r}; available: eth-ucy, {', '.join(DATASET_BENCHMARKS)}")
     typer.echo(res["markdown"])

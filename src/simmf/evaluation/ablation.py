@@ -141,20 +141,30 @@ ABLATION_METRICS: tuple[str, ...] = ("min_ade_1", "min_fde_1", "min_ade_5", "min
                                      "fde3@1s", "fde3@2s", "fde3@3s", "fde3@4s", "mac_5", "collision_rate")
 
 
+def check_only_seed(seeds: int, only_seed: int | None) -> None:
+    """Raise ``ValueError`` unless ``only_seed`` is None or one of the seeds ``0 .. seeds-1`` (``seeds > 1``)."""
+    if only_seed is not None and not (seeds > 1 and 0 <= only_seed < seeds):
+        raise ValueError(f"only_seed must be in 0..{seeds - 1} with seeds > 1, got only_seed={only_seed}, "
+                         f"seeds={seeds}")
+
+
 def run_seeded_ablation(data_root: str | Path, out_dir: str | Path, variants: Sequence[str], train_preset: str,
-                        overrides: Sequence[str] = (), seeds: int = 1, **kwargs: Any) -> list[dict[str, Any]]:
+                        overrides: Sequence[str] = (), seeds: int = 1, only_seed: int | None = None,
+                        **kwargs: Any) -> list[dict[str, Any]]:
     """:func:`run_ablation` once per training seed ``0 .. seeds-1`` (``out_dir/seed<k>``; ``out_dir`` itself for
     one seed): the same data and number of optimisation steps for every variant and seed. With several seeds a
     seed whose ``metrics.json`` already holds every variant is reused, so seeds can run as separate processes
-    (``simmf ablate --out OUT/seed<k> trainer.seed=<k>``) and be collected by one more call."""
+    (``only_seed=k``, or ``simmf ablate --out OUT/seed<k> trainer.seed=<k>``) and be collected by one more call.
+    ``only_seed`` runs (or reuses) that one seed of ``seeds`` and returns its evaluation alone."""
     if seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {seeds}")
+    check_only_seed(seeds, only_seed)
     import json
 
     out = Path(out_dir)
     title = kwargs.pop("title", "simmf ablation")
     evs = []
-    for k in range(seeds):
+    for k in range(seeds) if only_seed is None else [only_seed]:
         run_out = out if seeds == 1 else out / f"seed{k}"
         done = run_out / "metrics.json"
         if seeds > 1 and done.is_file():  # a finished seed (e.g. run as its own `simmf ablate`): reuse it

@@ -24,7 +24,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from simmf.cliques.config import CliqueConfig
-from simmf.evaluation.ablation import VARIANTS, ablation_records, ablation_tables, run_seeded_ablation, variant_config
+from simmf.evaluation.ablation import (
+    VARIANTS,
+    ablation_records,
+    ablation_tables,
+    check_only_seed,
+    run_seeded_ablation,
+    variant_config,
+)
 from simmf.evaluation.evaluator import evaluate
 from simmf.evaluation.forecasters import Forecaster, KinematicForecaster, ModelForecaster
 from simmf.evaluation.report import fmt, markdown_table, plot_grouped_bars, write_json, write_report
@@ -468,29 +475,34 @@ def _machine() -> str:
 def run_dataset_benchmark(name: str, root: str | Path, out: str | Path, variants: Sequence[str] = tuple(VARIANTS),
                           overrides: Sequence[str] = (), eval_stride: int = 1, max_eval_samples: int | None = None,
                           progress: bool = True, seeds: int = 1, results: str | Path | None = None,
-                          command: str = "") -> dict[str, Any]:
+                          command: str = "", only_seed: int | None = None) -> dict[str, Any]:
     """Preprocess ``name``'s dataset at ``root`` into ``out/cache``, train every variant with training seeds
     ``0 .. seeds-1`` (same preset, data and number of optimisation steps), evaluate all with the kinematic
     baselines on the held-out split, and write ``out/report.md`` (headline + ablation tables, plots,
     pictures; seed 0's with several seeds), ``out/<name>.md`` and ``out/<name>.json``; with ``results`` one
-    record per number (mean ± std over the seeds) is merged into that file. Returns ``{"evaluation",
-    "markdown"}``."""
+    record per number (mean ± std over the seeds) is merged into that file. ``only_seed=k`` trains and
+    evaluates seed ``k`` alone into ``out/seed<k>`` (for seeds run as parallel processes; a later call without
+    it reuses the finished seeds) and merges no records. Returns ``{"evaluation", "markdown"}``."""
     from simmf.evaluation.results import merge_records
     from simmf.sources.preprocess import preprocess
 
     if name not in DATASET_BENCHMARKS:
         raise ValueError(f"unknown benchmark {name!r}; available: eth-ucy, {', '.join(DATASET_BENCHMARKS)}")
     bench = DATASET_BENCHMARKS[name]
+    check_only_seed(seeds, only_seed)
     out = Path(out)
     cache = out / "cache"
     t0 = time.perf_counter()
     summary = preprocess(bench.source, root, cache, progress=progress, **bench.options)
     prep_s = time.perf_counter() - t0
-    evs = run_seeded_ablation(cache, out, variants, bench.train_preset, overrides, seeds,
+    evs = run_seeded_ablation(cache, out, variants, bench.train_preset, overrides, seeds, only_seed=only_seed,
                               eval_split=bench.eval_split, eval_stride=eval_stride, max_eval_samples=max_eval_samples,
                               progress=progress, title=f"{name} benchmark", num_samples=(*NUM_SAMPLES_BENCH,),
                               extra_tables=lambda e: f"Protocol: {bench.protocol}\n\n" + headline_table(e, bench))
     ev = evs[0]
+    if only_seed is not None:  # one seed of several: its own report is out/seed<k>/report.md
+        return {"evaluation": ev, "markdown": f"# {name} benchmark, training seed {only_seed}\n\n"
+                + headline_table(ev, bench)}
     if results is not None:
         merge_records(results, ablation_records(evs, name.replace("-", "_"), bench.eval_split, command))
     meta = {"date": datetime.date.today().isoformat(), "machine": _machine(), "preprocess_seconds": prep_s,
