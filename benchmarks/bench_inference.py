@@ -286,6 +286,21 @@ def model_gflop(pred: Any, scene: Scene, t: int) -> float:
     return counter.get_total_flops() / 1e9
 
 
+def model_op_shares(pred: Any, scene: Scene, t: int, top: int = 6) -> dict[str, float]:
+    """Share of the self CPU time of one ``pred.predict(scene, t)`` per torch operator (``torch.profiler``):
+    the ``top`` largest, then ``"other"``; shares sum to 1."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        pred.predict(scene, t)
+    self_us = {e.key.removeprefix("aten::"): e.self_cpu_time_total for e in prof.key_averages()}
+    total = sum(self_us.values()) or 1.0
+    ranked = sorted(self_us.items(), key=lambda kv: -kv[1])
+    shares = {k: v / total for k, v in ranked[:top]}
+    shares["other"] = 1.0 - sum(shares.values())
+    return shares
+
+
 def gemm_gflops(rows: int = 2048, inner: int = 196, cols: int = 384, repeats: int = 50) -> float:
     """This core's measured float32 matrix-product rate (GFLOP/s) on a GRU-gate-sized product
     ``[rows, inner] x [inner, cols]`` (median of ``repeats``): the best the model's products can run at."""
@@ -349,10 +364,11 @@ def online_latency(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list
         calls = [_predictor_call(pred, scene, t) for _ in range(args.repeats)]
         steady = {k: statistics.median(c[k] for c in calls) for k in calls[0]}
         gflop = model_gflop(pred, scene, t)
+        ops = model_op_shares(pred, scene, t)
         rows.append({"snapshot": name, "tracks": scene.num_agents, "t": t, "agents": int(first["agents"]),
                      "modes": 10, "first_call": first, "steady": steady,
                      "steady_min_total_ms": min(c["total_ms"] for c in calls), "model_gflop": gflop,
-                     "gemm_gflops": rate, "model_floor_ms": 1e3 * gflop / rate})
+                     "gemm_gflops": rate, "model_floor_ms": 1e3 * gflop / rate, "op_shares": ops})
         print(f"[bench_inference] online {name}: {int(first['agents'])} agents, first {first['total_ms']:.1f} ms, "
               f"steady {steady['total_ms']:.1f} ms", file=sys.stderr, flush=True)
     return rows, notes
@@ -379,10 +395,15 @@ def online_markdown(result: dict[str, Any]) -> str:
             lines.append(f"| {r['snapshot']} (t={r['t']}) | {r['tracks']} | {r['agents']} | {call} | "
                          f"{c['cliques_ms']:.1f} | {c['batch_ms']:.1f} | {c['model_ms']:.1f} | {c['total_ms']:.1f} | "
                          f"{tgt:g} |")
+    profiles = [f"{r['snapshot']}: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in r["op_shares"].items())
+                for r in rows if "op_shares" in r]
     if floors:
         lines += ["", "Model floor (matrix products, convolutions and recurrent cells counted by "
                   "`torch.utils.flop_counter`, at this core's measured float32 matrix-product rate): "
                   + "; ".join(floors) + "."]
+    if profiles:
+        lines += ["", "Where the model's CPU time goes (share of the torch operators' self CPU time, `torch.profiler`, "
+                  "one call; `addmm`/`mm` are the matrix products): " + "; ".join(profiles) + "."]
     return "\n".join(lines)
 
 

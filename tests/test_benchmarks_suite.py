@@ -219,3 +219,23 @@ def test_clique_target_verdicts_count_the_maps_that_meet_each_target() -> None:
     assert "40–60× (met on 1 of 2); results equal to the reference on every map." in v[3]
     report["rows"][1]["reference_equal"] = False
     assert "**not equal**" in bench_cliques.target_verdicts(report)[3]
+
+
+def test_model_floor_and_operator_shares_of_one_predictor_call() -> None:
+    import torch
+
+    import bench_inference
+    from simmf.cliques.config import CliqueConfig
+    from simmf.model import SIMMF, load_model_config
+    from simmf.predictor import Predictor
+
+    torch.manual_seed(0)
+    pred = Predictor(SIMMF(load_model_config("simmf")), CliqueConfig.preset("simmf"), num_modes=2)
+    scene = bench_inference.make_scene(8, 0)[0]
+    t = bench_inference.busiest_t(scene, pred.history_steps)
+    shares = bench_inference.model_op_shares(pred, scene, t, top=3)
+    assert len(shares) == 4 and list(shares)[-1] == "other"
+    assert sum(shares.values()) == pytest.approx(1.0) and min(shares.values()) >= 0.0
+    every = bench_inference.model_op_shares(pred, scene, t, top=1000)
+    assert every["other"] == pytest.approx(0.0, abs=1e-9) and "addmm" in every  # the linear layers' products
+    assert bench_inference.model_gflop(pred, scene, t) > 0.0
