@@ -135,6 +135,19 @@ def test_nuscenes_mini_seeds_run_apart_then_collected(tmp_path: Path) -> None:
         run_dataset_benchmark("nuscenes-mini", root, tmp_path, ["scept"], only_seed=2, **kw)
 
 
+def test_eth_ucy_only_seed_trains_that_seed_and_reuse_scores_all(tmp_path: Path) -> None:
+    root = shared_data_dir("eth-ucy")
+    kw: dict = {"progress": False, "max_eval_samples": 10, "per_agent_modes": False, "seeds": 2}
+    one = run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=2"], only_seed=1, **kw)
+    assert one["per_scene"] == {} and "training seed 1 only" in one["markdown"]
+    runs = tmp_path / "train" / "hotel" / "scept"
+    assert (runs / "seed1" / "train_result.json").is_file() and not (runs / "seed0").exists()
+    both = run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=2"], reuse_checkpoints=True, **kw)
+    tr = both["per_scene"]["hotel"]["training"]
+    assert tr["scept#s1"]["reused"] and not tr["scept#s0"].get("reused")
+    assert {"scept#s0", "scept#s1"} <= set(both["per_scene"]["hotel"]["results"])
+
+
 def test_eth_ucy_benchmark_end_to_end_seeds_records_and_reuse(tmp_path: Path) -> None:
     from simmf.evaluation.results import read_records, select
 

@@ -370,8 +370,9 @@ def benchmark(
                                                          "training again")] = False,
     seeds: Annotated[int, typer.Option(help="train each variant with seeds 0..N-1 (mean ± std)")] = 1,
     only_seed: Annotated[int | None, typer.Option(
-        help="interaction / nuscenes-mini: run seed K of --seeds alone into OUT/<name>/seed<K> (seeds as parallel "
-             "processes; the same command without it then reuses them and writes the tables)")] = None,
+        help="run seed K of --seeds alone (seeds as parallel processes): interaction / nuscenes-mini train and "
+             "evaluate it into OUT/<name>/seed<K>, and the same command without it reuses them and writes the "
+             "tables; eth-ucy trains it only, and the same command with --reuse-checkpoints scores them")] = None,
     learning_curve: Annotated[bool, typer.Option(help="eth-ucy: also score seed 0's kept step checkpoints")] = False,
     results: Annotated[Path | None, typer.Option(help="merge one record per number into this results JSON "
                                                       "(e.g. results/eth_ucy.json)")] = None,
@@ -393,14 +394,12 @@ def benchmark(
     _require_positive(eval_stride=eval_stride)
     key = name.replace("_", "-").lower()
     var = [v.strip() for v in variants.split(",") if v.strip()] if variants else None
-    if only_seed is not None and key not in DATASET_BENCHMARKS:
-        raise ValueError(f"--only-seed applies to {', '.join(DATASET_BENCHMARKS)}, not {name!r}")
     if key == "eth-ucy":
         res = run_eth_ucy(root, out / "eth_ucy", [s.strip() for s in scenes.split(",") if s.strip()],
                           var or ["simmf", "scept"], list(overrides or []), per_agent_modes=per_agent,
                           reuse_checkpoints=reuse_checkpoints, seeds=seeds, learning_curve=learning_curve,
                           results=results, command=" ".join(["simmf", *sys.argv[1:]]), mode_selection=mode_selection,
-                          selection_pool=selection_pool, decode_per_n=decode_per_n)
+                          selection_pool=selection_pool, decode_per_n=decode_per_n, only_seed=only_seed)
     elif key in DATASET_BENCHMARKS:
         res = run_dataset_benchmark(key, root, out / key.replace("-", "_"), var or list(VARIANTS),
                                     list(overrides or []), eval_stride=eval_stride, seeds=seeds, results=results,

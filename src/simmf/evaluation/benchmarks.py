@@ -170,7 +170,8 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
                 max_eval_samples: int | None = None, per_agent_modes: bool = True,
                 reuse_checkpoints: bool = False, seeds: int = 1, learning_curve: bool = False,
                 results: str | Path | None = None, command: str = "", mode_selection: str | None = None,
-                selection_pool: int | None = None, decode_per_n: bool = False) -> dict[str, Any]:
+                selection_pool: int | None = None, decode_per_n: bool = False,
+                only_seed: int | None = None) -> dict[str, Any]:
     """Preprocess, train every variant with ``seeds`` seeds (0 .. seeds-1; the same data and number of
     optimisation steps for all), evaluate best of 1 / 5 / 20 for each leave-one-out scene; write
     ``out/eth_ucy.md`` / ``eth_ucy.json``, a full report per scene and, with ``results``, one record per
@@ -181,7 +182,9 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
     clique modes; the protocol's per-agent best-of-20 favours such marginal samples. ``reuse_checkpoints``
     evaluates finished runs found under ``out/train/<scene>/<variant>/seed<k>`` instead of training again.
     ``learning_curve`` also scores seed 0's kept step checkpoints (joint modes) for metric-vs-steps curves.
-    ``max_eval_samples`` (a random subset of test timesteps) is for smoke tests only.
+    ``max_eval_samples`` (a random subset of test timesteps) is for smoke tests only. ``only_seed=k`` trains
+    (or, with ``reuse_checkpoints``, keeps) seed ``k`` of ``seeds`` for every scene and variant and evaluates
+    nothing: seeds as parallel processes, then one call with ``reuse_checkpoints`` scores them all.
 
     Inference switches (no retraining; see :meth:`SIMMF.with_mode_selection`): ``mode_selection``
     (``"hamming"``, ScePT's rule, or ``"coverage"``) and ``selection_pool`` (candidates scanned) override
@@ -194,6 +197,7 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
 
     if seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {seeds}")
+    check_only_seed(seeds, only_seed)
     inference = _Inference(mode_selection, selection_pool, decode_per_n)
     out = Path(out)
     per_scene: dict[str, dict[str, Any]] = {}
@@ -210,6 +214,12 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
         fcs: list[Forecaster] = []
         timing[scene] = {}
         training: dict[str, dict[str, Any]] = {}
+        if only_seed is not None:  # train this seed only; the collecting call evaluates
+            for v in variants:
+                cfg = variant_config(v, train_preset, [*overrides, f"trainer.seed={only_seed}"], cache,
+                                     out / "train" / scene / v / f"seed{only_seed}")
+                timing[scene][f"{v}#s{only_seed}"] = _train_or_reuse(cfg, reuse_checkpoints)[1]["wall_time_s"]
+            continue
         hist = horizon = 0
         for v in variants:
             clique_preset = VARIANTS[v][1]
@@ -259,6 +269,11 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
                 curves[scene][v] = _learning_curve(v, cfg, steps, ds, hist or 8, horizon or 12, max_eval_samples,
                                                    progress, inference)
                 records.extend(_curve_records(curves[scene][v], scene, v, n_agents, date, command))
+    if only_seed is not None:
+        rows = [[sc, name, round(w, 1)] for sc, t in timing.items() for name, w in t.items()]
+        return {"per_scene": {}, "training_seconds": timing,
+                "markdown": f"# ETH/UCY, training seed {only_seed} only (evaluate with --reuse-checkpoints)\n\n"
+                + markdown_table(rows, ["scene", "run", "training wall time (s)"])}
     if len(per_scene) > 1:  # averages over the splits run, as their own records
         records.extend(_split_average_records(records, len(per_scene), date, command))
     if results is not None:
