@@ -4,6 +4,7 @@ the exact joint (statistical, fixed seed), beam selection against a plain-Python
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -148,19 +149,28 @@ def coverage_reference(rank: list[float], seqs: list[tuple[int, ...]], width: in
     return taken
 
 
+def _random_candidates(g: torch.Generator, trial: int, groups: int, f: int, length: int) -> tuple[
+        torch.Tensor, torch.Tensor, Callable[[torch.Tensor], torch.Tensor]]:
+    """Random latent codes ``[groups, f, length]`` over 4 categories, random ranks (every 5th candidate
+    masked with -inf on every third trial) and the code look-up ``seq_of`` that the selection rules take."""
+    seqs_t = torch.randint(0, 4, (groups, f, length), generator=g)
+    rank = torch.randn(groups, f, generator=g)
+    if trial % 3 == 2:
+        rank[:, ::5] = float("-inf")
+
+    def seq_of(i: torch.Tensor) -> torch.Tensor:
+        return torch.gather(seqs_t, 1, i[..., None].expand(-1, -1, seqs_t.shape[-1]))
+
+    return seqs_t, rank, seq_of
+
+
 def test_coverage_selection_matches_brute_force_and_covers_each_agent() -> None:
     from simmf.model.latent import select_beam_by
 
     g = torch.Generator().manual_seed(3)
     for trial in range(6):
         groups, f, steps, slots, width = 3, 40, 1 + trial % 2, 3, 6
-        seqs_t = torch.randint(0, 4, (groups, f, steps * slots), generator=g)
-        rank = torch.randn(groups, f, generator=g)
-        if trial % 3 == 2:
-            rank[:, ::5] = float("-inf")
-
-        def seq_of(i: torch.Tensor, seqs_t: torch.Tensor = seqs_t) -> torch.Tensor:
-            return torch.gather(seqs_t, 1, i[..., None].expand(-1, -1, seqs_t.shape[-1]))
+        seqs_t, rank, seq_of = _random_candidates(g, trial, groups, f, steps * slots)
 
         idx, ok = select_beam_by(rank, seq_of, width, 2, rule="coverage", pool_size=f, slots=slots)
         for gi in range(groups):
@@ -215,13 +225,7 @@ def test_prefix_selection_matches_brute_force_and_covers_the_first_step_first() 
     g = torch.Generator().manual_seed(5)
     for trial in range(6):
         groups, f, steps, slots, width = 3, 40, 1 + trial % 3, 1 + trial % 2, 6
-        seqs_t = torch.randint(0, 4, (groups, f, steps * slots), generator=g)
-        rank = torch.randn(groups, f, generator=g)
-        if trial % 3 == 2:
-            rank[:, ::5] = float("-inf")
-
-        def seq_of(i: torch.Tensor, seqs_t: torch.Tensor = seqs_t) -> torch.Tensor:
-            return torch.gather(seqs_t, 1, i[..., None].expand(-1, -1, seqs_t.shape[-1]))
+        seqs_t, rank, seq_of = _random_candidates(g, trial, groups, f, steps * slots)
 
         idx, ok = select_beam_by(rank, seq_of, width, 2, rule="prefix", pool_size=f, slots=slots)
         cov, _ = select_beam_by(rank, seq_of, width, 2, rule="coverage", pool_size=f, slots=slots)
