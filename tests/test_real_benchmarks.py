@@ -193,3 +193,20 @@ def test_eth_ucy_benchmark_end_to_end_seeds_records_and_reuse(tmp_path: Path) ->
     for metric, src in (("min_ade_5", "scept#s0"), ("min_fde_20", "scept#s0"), ("min_ade_1", "scept#s0")):
         (rec5,) = select(recs5, method="scept", modes="joint", metric=metric)
         assert rec5.value == pytest.approx(cov[src][metric])
+
+
+def test_reuse_resumes_a_run_killed_part_way_and_keeps_a_finished_one(tmp_path: Path) -> None:
+    """A checkpoint without train_result.json short of the step budget is resumed, not scored as it stands."""
+    from simmf.training.checkpoint import read_checkpoint
+
+    root = shared_data_dir("eth-ucy")
+    kw: dict = {"progress": False, "per_agent_modes": False, "seeds": 2, "only_seed": 0, "reuse_checkpoints": True}
+    run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=2"], **kw)
+    run = tmp_path / "train" / "hotel" / "scept" / "seed0"
+    (run / "train_result.json").unlink()  # as if killed after its last checkpoint
+    kept = run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=2"], **kw)
+    assert not (run / "train_result.json").exists()  # budget spent: reused, not retrained
+    assert kept["training_seconds"]["hotel"]["scept#s0"] >= 0
+    run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=3"], **kw)
+    assert json.loads((run / "train_result.json").read_text())["steps"] == 3
+    assert int(read_checkpoint(run / "checkpoints" / "last.ckpt")["global_step"]) == 3

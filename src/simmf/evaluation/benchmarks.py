@@ -119,9 +119,15 @@ def _threads() -> int:
     return int(os.environ.get("OMP_NUM_THREADS") or torch.get_num_threads())
 
 
+def _budget_spent(steps: int, epochs: int, max_steps: int, max_epochs: int) -> bool:
+    """Whether a checkpoint at ``steps`` / ``epochs`` ends the budget (``max_steps`` > 0 wins, as in Lightning)."""
+    return steps >= max_steps if max_steps > 0 else epochs >= max_epochs
+
+
 def _train_or_reuse(cfg: Any, reuse: bool) -> tuple[Path, dict[str, Any]]:
     """Train ``cfg`` (recording steps / epochs / wall time / threads in ``<out_dir>/train_result.json``), or
-    with ``reuse`` take the finished run already in ``cfg.out_dir``. Returns (checkpoint, training record).
+    with ``reuse`` take the finished run already in ``cfg.out_dir`` (a run killed part-way resumes to the full
+    budget instead of being scored as it stands). Returns (checkpoint, training record).
 
     The checkpoint is ``last.ckpt``, the end of the step budget: with annealed loss weights (KL weight
     0 -> 100) the validation loss of different steps is not comparable, so it cannot pick a "best" one."""
@@ -132,14 +138,16 @@ def _train_or_reuse(cfg: Any, reuse: bool) -> tuple[Path, dict[str, Any]]:
     last = out_dir / "checkpoints" / "last.ckpt"
     if reuse and last.is_file():
         if record_path.is_file():
-            record = json.loads(record_path.read_text())
-        else:  # trained by `simmf train` directly: steps / epochs from the checkpoint, wall time from the log
-            from simmf.training.checkpoint import read_checkpoint
+            return last, json.loads(record_path.read_text()) | {"reused": True}
+        # trained by `simmf train` directly, or a run killed part-way: steps / epochs from the checkpoint
+        from simmf.training.checkpoint import read_checkpoint
 
-            ck = read_checkpoint(last)
-            record = {"steps": int(ck.get("global_step", -1)), "epochs": int(ck.get("epoch", -1)) + 1,
-                      "wall_time_s": _log_wall_time(out_dir), "threads": None}
-        return last, record | {"reused": True}
+        ck = read_checkpoint(last)
+        steps, epochs = int(ck.get("global_step", -1)), int(ck.get("epoch", -1)) + 1
+        if _budget_spent(steps, epochs, cfg.trainer.max_steps, cfg.trainer.max_epochs):
+            return last, {"steps": steps, "epochs": epochs, "wall_time_s": _log_wall_time(out_dir),
+                          "threads": None, "reused": True}
+        # a killed run: train() resumes it from last.ckpt up to the full budget
     res = train(cfg)
     record = {"steps": res.steps, "epochs": res.epochs, "wall_time_s": res.wall_time_s, "threads": _threads(),
               "batch_size": res.batch_size}
