@@ -111,11 +111,41 @@ def test_guide_waypoints_change_with_the_latent() -> None:
     x, _ = m.encode(b)  # type: ignore[arg-type]
     t = b.target_index  # type: ignore[attr-defined]
     _, ctx = m.policy.initial_state(x[t])
-    table = m._guide_table(m.policy.guide_initial_state(x[t]), ctx, m.config.latent.num_categories, 8)
-    assert table.shape == (t.numel(), m.config.latent.num_categories, 8, 2)
+    k = m.config.latent.num_categories
+    z_a = torch.arange(k)[None].expand(t.numel(), -1)  # hypothesis j holds category j
+    rows, table = m._guide_segment(m._guide_start(x[t], k), z_a, ctx, 8)
+    assert table.shape == (t.numel(), k, 8, 2) and rows.g.shape[0] == t.numel() * k
     table = table.detach()
-    for i, j in itertools.combinations(range(table.shape[1]), 2):  # every pair of categories differs
+    for i, j in itertools.combinations(range(k), 2):  # every pair of categories differs
         assert float((table[:, i] - table[:, j]).abs().max()) > 1e-4
+
+
+@pytest.mark.parametrize("preset", ["simmf", "scept"])
+def test_shared_guide_rows_equal_the_guide_run_on_every_hypothesis(preset: str) -> None:
+    """The decoder runs the guide once per distinct (agent, own latent prefix); the reference runs it on every
+    (agent, hypothesis) row with that hypothesis' own latents. The waypoints are the same."""
+    torch.manual_seed(0)
+    m = SIMMF(tiny_config(preset)).eval()
+    b = _batch(m)
+    x_all, e = m.encode(b)  # type: ignore[arg-type]
+    with torch.no_grad():
+        dec = m._decode(b, x_all, e, 6, 2, train=True)  # type: ignore[arg-type]
+        tg = m._targets(b, x_all, e)  # type: ignore[arg-type]
+        _, ctx = m.policy.initial_state(tg.x)
+        at, nb = dec.traj.shape[:2]
+        own = dec.zseq[dec.clique_of, :, :, dec.slot_of]  # [A_t, B, S]
+        g = m.policy.guide_initial_state(tg.x)[:, None].expand(-1, nb, -1).reshape(at * nb, -1)
+        c = ctx[:, None].expand(-1, nb, -1).reshape(at * nb, -1)
+        k, seg_len, t_len = m.config.latent.num_categories, m.config.steps_per_latent, m.config.time.horizon_steps
+        want = []
+        for step in range(t_len):
+            zoh = torch.nn.functional.one_hot(own[:, :, step // seg_len].reshape(-1), k).to(c.dtype)
+            wp, g = m.policy.guide_step(g, zoh, c, m.pos_scale)
+            want.append(wp.reshape(at, nb, 2))
+    assert dec.ref is not None
+    torch.testing.assert_close(dec.ref, torch.stack(want, 2), atol=1e-5, rtol=1e-5)
+    distinct = {(a, tuple(own[a, j, :1].tolist())) for a in range(at) for j in range(nb)}
+    assert len(distinct) < at * nb  # the first segment has at most K rows per agent, not B
 
 
 def test_one_latent_step_changes_only_the_steps_it_governs() -> None:

@@ -163,10 +163,23 @@ class _Segment:
     state: Tensor  # [A_t, B, 5] agent frame: x, y, heading, vx, vy
     speed: Tensor  # [A_t, B]
     h: Tensor  # [A_t, B, H] policy GRU state
-    guide: Tensor | None  # [A_t, B, Hg] guide GRU state (None without the guide)
     prev_wp: Tensor  # [A_t, B, 2] the previous guide waypoint
     zoh: Tensor  # [A_t, B, K] one-hot latent of the segment
-    waypoints: Tensor | None = None  # [A_t, B, L, 2] precomputed guide waypoints of the segment (or None)
+    waypoints: Tensor | None = None  # [A_t, B, L, 2] the guide's waypoints of the segment (None without the guide)
+
+
+@dataclasses.dataclass
+class _GuideRows:
+    """Guide GRU states of the distinct (agent, own latent prefix) pairs of a beam (``U`` rows).
+
+    The guide sees only its agent's encoding and its agent's own latents, so hypotheses that share both share
+    its state: all ``B`` of an agent before the first latent step, at most ``K`` per agent after it, and the
+    joint modes of a clique that differ only in the other members' latents. Running it once per row instead
+    of once per (agent, hypothesis) is the same computation on fewer rows."""
+
+    g: Tensor  # [U, Hg] guide state after the segments decoded so far
+    agent: Tensor  # [U] target-local agent of each row
+    row_of: Tensor  # [A_t, M] the row of each (agent, hypothesis)
 
 
 class SIMMF(nn.Module):
@@ -334,13 +347,9 @@ class SIMMF(nn.Module):
         h = h0[:, None]
         traj = state.new_zeros((at, 1, 0, 5))
         guided = self.policy.guided
-        gst = self.policy.guide_initial_state(x)[:, None] if guided else None  # [A_t, 1, Hg]
+        guide = self._guide_start(x) if guided else None
         ref = state.new_zeros((at, 1, 0, 2))  # guide waypoints so far
         prev_wp = state.new_zeros((at, 1, 2))  # the previous waypoint (the start before the first)
-        wp_table = None
-        if gst is not None and n_seg == 1:  # the guide depends on (x, z) only: run it once per category
-            wp_table = self._guide_table(gst[:, 0], ctx, k, t_len)  # [A_t, K, T, 2]
-            gst = None
         score_p = x.new_zeros((c, 1))
         score_q = x.new_zeros((c, 1)) if train else None
         zseq = torch.zeros((c, 1, 0, nmax), dtype=torch.int64, device=dev)
@@ -403,8 +412,8 @@ class SIMMF(nn.Module):
             traj = torch.gather(traj, 1, par_a[:, :, None, None].expand(-1, -1, traj.shape[2], 5))
             ref = torch.gather(ref, 1, par_a[:, :, None, None].expand(-1, -1, ref.shape[2], 2))
             prev_wp = torch.gather(prev_wp, 1, par_a[..., None].expand(-1, -1, 2))
-            if gst is not None:
-                gst = torch.gather(gst, 1, par_a[..., None].expand(-1, -1, gst.shape[-1]))
+            if guide is not None:
+                guide.row_of = torch.gather(guide.row_of, 1, par_a)
             zseq = torch.cat([torch.gather(zseq, 1, parent[:, :, None, None].expand(-1, -1, zseq.shape[2], nmax)),
                               z_step[:, :, None]], 2)
             score_p, score_q = new_p, new_q
@@ -413,12 +422,12 @@ class SIMMF(nn.Module):
 
             # roll the segment out
             steps = range(s * seg_len, min((s + 1) * seg_len, t_len))
-            seg = _Segment(state=state, speed=speed, h=h, guide=gst, prev_wp=prev_wp, zoh=zoh)
-            if wp_table is not None:  # one latent for the horizon: the guide's waypoints by category
-                seg.waypoints = wp_table[torch.arange(at, device=dev)[:, None], z_a]  # [A_t, B, T, 2]
+            seg = _Segment(state=state, speed=speed, h=h, prev_wp=prev_wp, zoh=zoh)
+            if guide is not None:
+                guide, seg.waypoints = self._guide_segment(guide, z_a, ctx, len(steps))
             seg_states, seg_ref = self._rollout_segment(seg, len(steps), ctx, dyn_t, lim_t, pos0, th0, cs0, pd, ps,
                                                         tg.src_static)
-            state, speed, h, gst, prev_wp = seg.state, seg.speed, seg.h, seg.guide, seg.prev_wp
+            state, speed, h, prev_wp = seg.state, seg.speed, seg.h, seg.prev_wp
             traj = torch.cat([traj, seg_states], 2)
             if seg_ref is not None:
                 ref = torch.cat([ref, seg_ref], 2)
@@ -511,15 +520,17 @@ class SIMMF(nn.Module):
             raise ValueError(f"rollout_latents: zseq has {zseq.shape[2]} latent steps, the model "
                              f"{cfg.num_latent_steps}")
         h0, ctx = self.policy.initial_state(tg.x)
-        g0 = self.policy.guide_initial_state(tg.x)[:, None].expand(-1, b, -1) if self.policy.guided else None
+        guide = self._guide_start(tg.x, b) if self.policy.guided else None
         seg = _Segment(state=tg.s0[:, None].expand(-1, b, -1), speed=dyn.initial_speed(tg.s0, tg.dyn_t)[:, None].expand(
-            -1, b), h=h0[:, None].expand(-1, b, -1), guide=g0, prev_wp=tg.s0.new_zeros((at, b, 2)),
+            -1, b), h=h0[:, None].expand(-1, b, -1), prev_wp=tg.s0.new_zeros((at, b, 2)),
             zoh=tg.s0.new_zeros((at, b, k)))
         out = []
         for s in range(cfg.num_latent_steps):
             z_a = zseq[tg.clique_of, :, s, tg.slot_of]  # [A_t, B]
             seg.zoh = F.one_hot(z_a, k).to(tg.x.dtype)
             n = min((s + 1) * seg_len, t_len) - s * seg_len
+            if guide is not None:
+                guide, seg.waypoints = self._guide_segment(guide, z_a, ctx, n)
             st, _ = self._rollout_segment(seg, n, ctx, tg.dyn_t, tg.lim_t, tg.pos0, tg.th0, tg.cs0, tg.pair_dst,
                                           tg.pair_src, tg.src_static)
             out.append(st)
@@ -529,8 +540,9 @@ class SIMMF(nn.Module):
                          th0: Tensor, cs0: tuple[Tensor, Tensor], pd: Tensor, ps: Tensor, src_static: Tensor
                          ) -> tuple[Tensor, Tensor | None]:
         """Roll the closed-loop policy out for ``num_steps`` policy steps under the segment's latent
-        ``seg.zoh [A_t, B, K]``, updating ``seg`` in place (state ``[A_t, B, 5]``, speed, GRU and guide
-        states). Returns the states ``[A_t, B, L, 5]`` and the guide waypoints ``[A_t, B, L, 2]`` (or None)."""
+        ``seg.zoh [A_t, B, K]`` (and the guide's waypoints ``seg.waypoints``), updating ``seg`` in place (state
+        ``[A_t, B, 5]``, speed, GRU state, previous waypoint). Returns the states ``[A_t, B, L, 5]`` and the
+        guide waypoints ``[A_t, B, L, 2]`` (or None)."""
         at, b = seg.state.shape[:2]
         k = seg.zoh.shape[-1]
         dt = self.config.time.dt
@@ -557,12 +569,6 @@ class SIMMF(nn.Module):
                                         -1) / self.pos_scale
                 seg.prev_wp = wp
                 waypoints.append(wp)
-            elif seg.guide is not None:  # the reference waypoint of this step, then the offsets to it
-                wp_r, g_r = self.policy.guide_step(seg.guide.reshape(rows, -1), z_r, ctx_r, self.pos_scale)
-                prev_r = seg.prev_wp.reshape(rows, 2)
-                guide_feats = torch.cat([prev_r - st_r[:, :2], wp_r - st_r[:, :2]], -1) / self.pos_scale
-                seg.guide, seg.prev_wp = g_r.reshape(at, b, -1), wp_r.reshape(at, b, 2)
-                waypoints.append(seg.prev_wp)
             raw, h_r = self.policy(seg.h.reshape(rows, -1), ego, z_r, ctx_r, pf, pair_dst_rows, dyn_r, guide_feats)
             u = dyn.bound_controls(raw, lim_r)
             st_r, sp_r = dyn.step(st_r, sp_r, u, dyn_r, dt)
@@ -570,18 +576,30 @@ class SIMMF(nn.Module):
             states.append(seg.state)
         return torch.stack(states, 2), (torch.stack(waypoints, 2) if waypoints else None)
 
-    def _guide_table(self, g0: Tensor, ctx: Tensor, k: int, num_steps: int) -> Tensor:
-        """Guide waypoints ``[A_t, K, T, 2]`` (agent frame, m) of every agent under each of the ``K``
-        categories held for ``num_steps`` policy steps (guide states ``g0 [A_t, Hg]``, context ``ctx [A_t, H]``)."""
-        at = g0.shape[0]
-        g = g0[:, None].expand(-1, k, -1).reshape(at * k, -1)
-        c = ctx[:, None].expand(-1, k, -1).reshape(at * k, -1)
-        z = torch.eye(k, dtype=g0.dtype, device=g0.device)[None].expand(at, -1, -1).reshape(at * k, k)
+    def _guide_start(self, x: Tensor, num_hypotheses: int = 1) -> _GuideRows:
+        """The guide before any latent step: one row per target agent (encodings ``x [A_t, Dx]``), shared by its
+        ``num_hypotheses`` hypotheses."""
+        agent = torch.arange(x.shape[0], device=x.device)
+        return _GuideRows(g=self.policy.guide_initial_state(x), agent=agent,
+                          row_of=agent[:, None].expand(-1, num_hypotheses))
+
+    def _guide_segment(self, guide: _GuideRows, z_a: Tensor, ctx: Tensor, num_steps: int
+                       ) -> tuple[_GuideRows, Tensor]:
+        """Run the guide through one latent segment of ``num_steps`` policy steps under each hypothesis' own
+        category ``z_a [A_t, B]`` (context ``ctx [A_t, H]``): the rows after it and the waypoints
+        ``[A_t, B, L, 2]`` (agent frame, m). The GRU runs once per distinct (row, category) pair."""
+        k = self.config.latent.num_categories
+        pairs, row_of = torch.unique((guide.row_of * k + z_a).reshape(-1), return_inverse=True)  # [U'], [A_t * B]
+        parent, z_u = pairs // k, pairs % k
+        agent = guide.agent[parent]
+        g, c, zoh = guide.g[parent], ctx[agent], F.one_hot(z_u, k).to(ctx.dtype)
         out = []
         for _ in range(num_steps):
-            wp, g = self.policy.guide_step(g, z, c, self.pos_scale)
+            wp, g = self.policy.guide_step(g, zoh, c, self.pos_scale)
             out.append(wp)
-        return torch.stack(out, 1).reshape(at, k, num_steps, 2)
+        row_of = row_of.reshape(z_a.shape)
+        waypoints = torch.stack(out, 1) if out else ctx.new_zeros((pairs.numel(), 0, 2))  # [U', L, 2]
+        return _GuideRows(g=g, agent=agent, row_of=row_of), waypoints[row_of]
 
     @staticmethod
     def _candidate_z(par: Tensor, qi: Tensor, digit_pow: Tensor, k: int, nmax: int,
