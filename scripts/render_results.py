@@ -170,6 +170,17 @@ def eth_ucy_dropout(results: Path) -> str:
     return _compare_seeded((arms[0], arms[1]))
 
 
+def eth_ucy_seeds(results: Path) -> str:
+    """simmf against the scept preset, the same data, steps and seeds (joint modes, 3 seeds, 250 steps;
+    ``results/diagnostics/eth_ucy_seeds.json``), with a verdict per metric."""
+    path = results / "diagnostics" / "eth_ucy_seeds.json"
+    recs = [r for r in read_records(path) if r.modes == "joint" and not r.curve] if path.is_file() else []
+    arms = tuple((f"`{m}`", [r for r in recs if r.method == m]) for m in ("simmf", "scept"))
+    if not all(r for _, r in arms):
+        return "- Not run yet."
+    return _compare_seeded((arms[0], arms[1]))
+
+
 def eth_ucy_same_steps(results: Path) -> str:
     """Every model variant's kept checkpoints at the steps that more than one variant reached (joint modes,
     seed 0): a same-data, same-steps comparison (one seed, so a difference is not yet a claim)."""
@@ -398,6 +409,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_ranking": eth_ucy_ranking,
     "eth_ucy_selection": eth_ucy_selection,
     "eth_ucy_dropout": eth_ucy_dropout,
+    "eth_ucy_seeds": eth_ucy_seeds,
     "demo_notes": demo_notes,
     "demo_before": demo_before,
     "eth_ucy_calibration": eth_ucy_calibration,
