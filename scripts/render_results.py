@@ -178,7 +178,10 @@ def eth_ucy_seeds(results: Path) -> str:
     arms = tuple((f"`{m}`", [r for r in recs if r.method == m]) for m in ("simmf", "scept"))
     if not all(r for _, r in arms):
         return "- Not run yet."
-    return _compare_seeded((arms[0], arms[1]))
+    cost = "; ".join(f"{label} {one.train_steps} steps, {one.train_wall_s:,.0f} s per seed on average "
+                     f"({one.threads} thread)" for label, recs in arms
+                     if (one := _one(recs, metric="min_fde_20")) is not None and one.train_wall_s is not None)
+    return _compare_seeded((arms[0], arms[1])) + f"\n\nTraining: {cost}."
 
 
 def eth_ucy_same_steps(results: Path) -> str:

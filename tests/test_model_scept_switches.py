@@ -144,8 +144,10 @@ def test_shared_guide_rows_equal_the_guide_run_on_every_hypothesis(preset: str) 
             want.append(wp.reshape(at, nb, 2))
     assert dec.ref is not None
     torch.testing.assert_close(dec.ref, torch.stack(want, 2), atol=1e-5, rtol=1e-5)
-    distinct = {(a, tuple(own[a, j, :1].tolist())) for a in range(at) for j in range(nb)}
-    assert len(distinct) < at * nb  # the first segment has at most K rows per agent, not B
+    distinct = {(a, int(own[a, j, 0])) for a in range(at) for j in range(nb)}
+    with torch.no_grad():
+        rows, _ = m._guide_segment(m._guide_start(tg.x, nb), own[:, :, 0], ctx, 1)
+    assert rows.g.shape[0] == len(distinct) < at * nb  # one row per (agent, first latent), not per hypothesis
 
 
 def test_one_latent_step_changes_only_the_steps_it_governs() -> None:

@@ -204,9 +204,11 @@ def test_reuse_resumes_a_run_killed_part_way_and_keeps_a_finished_one(tmp_path: 
     run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=2"], **kw)
     run = tmp_path / "train" / "hotel" / "scept" / "seed0"
     (run / "train_result.json").unlink()  # as if killed after its last checkpoint
-    kept = run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=2"], **kw)
-    assert not (run / "train_result.json").exists()  # budget spent: reused, not retrained
-    assert kept["training_seconds"]["hotel"]["scept#s0"] >= 0
+    stamp = (run / "checkpoints" / "last.ckpt").stat().st_mtime_ns
+    run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=2"], **kw)
+    # budget spent: reused as it stands, neither retrained nor resumed
+    assert not (run / "train_result.json").exists()
+    assert (run / "checkpoints" / "last.ckpt").stat().st_mtime_ns == stamp
     run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=3"], **kw)
     assert json.loads((run / "train_result.json").read_text())["steps"] == 3
     assert int(read_checkpoint(run / "checkpoints" / "last.ckpt")["global_step"]) == 3
