@@ -12,6 +12,7 @@ from simmf.metrics import (
     collision_flags,
     collision_rate,
     collision_rate_per_agent,
+    ground_truth_overlap_pairs,
     path_headings,
 )
 from simmf.metrics.collision import _overlap_np
@@ -99,12 +100,12 @@ def random_scene(seed: int, a: int = 14, k: int = 3, t: int = 6):  # type: ignor
     return pred, types, sizes, headings, scenes, mask, prob
 
 
-def brute_force_flags(pred, types, sizes, headings, scenes, mask):  # type: ignore[no-untyped-def]
+def brute_force_flags(pred, types, sizes, headings, scenes, mask, excluded=()):  # type: ignore[no-untyped-def]
     a, k, t, _ = pred.shape
     out = np.zeros((a, k), bool)
     for i in range(a):
         for j in range(a):
-            if i == j or scenes[i] != scenes[j]:
+            if i == j or scenes[i] != scenes[j] or (min(i, j), max(i, j)) in excluded:
                 continue
             for m in range(k):
                 for s in range(t):
@@ -127,6 +128,43 @@ def test_flags_match_brute_force_and_respect_scenes() -> None:
     # all agents in their own scene: nothing collides
     iso = collision_flags(pred, types, sizes, np.arange(len(types)), headings=headings, mask=mask)
     assert not iso.agent.any() and iso.num_pairs == 0
+
+
+def test_excluded_pairs_match_brute_force() -> None:
+    """Excluded pairs (given in either order) neither collide nor count as pairs; the rest is unchanged."""
+    pred, types, sizes, headings, scenes, mask, _ = random_scene(1)
+    full = collision_flags(pred, types, sizes, scenes, headings=headings, mask=mask)
+    hit_pairs = full.pairs[full.pair.any(axis=1)]
+    assert len(hit_pairs) >= 3
+    drop = hit_pairs[::2]
+    given = np.concatenate([drop[:1, ::-1], drop[1:]])  # one pair reversed
+    fl = collision_flags(pred, types, sizes, scenes, headings=headings, mask=mask, exclude_pairs=given)
+    excluded = {(int(i), int(j)) for i, j in drop}
+    np.testing.assert_array_equal(fl.agent, brute_force_flags(pred, types, sizes, headings, scenes, mask, excluded))
+    assert fl.num_pairs == full.num_pairs - len(drop)
+    assert not (set(map(tuple, fl.pairs.tolist())) & excluded)
+    with pytest.raises(ValueError, match="exclude_pairs"):
+        collision_flags(pred, types, sizes, scenes, headings=headings, exclude_pairs=np.array([[0, 99]]))
+
+
+def test_ground_truth_overlap_pairs_golden() -> None:
+    """Pedestrians 0 and 1 walk side by side 0.6 m apart (discs r = 0.35 overlap), 2 is far; 3 overlaps 0 but is
+    in another scene. A prediction equal to the ground truth has collision rate 2/4, and 0 with the ground
+    truth's pairs excluded; a prediction that also puts 2 onto 1 collides through (1, 2) only."""
+    t = np.arange(4.0)
+    gt = np.zeros((4, 4, 2))
+    gt[0, :, 0], gt[1, :, 0], gt[1, :, 1], gt[2, :, 0], gt[2, :, 1] = t, t, 0.6, t, 10.0
+    gt[3, :, 0] = t
+    types, sizes, scenes = np.full(4, PED), np.full((4, 2), 0.7), np.array([0, 0, 0, 1])
+    pairs = ground_truth_overlap_pairs(gt, types, sizes, scenes)
+    np.testing.assert_array_equal(pairs, [[0, 1]])
+    assert collision_rate(gt[:, None], types, sizes, scenes) == pytest.approx(0.5)
+    assert collision_rate(gt[:, None], types, sizes, scenes, exclude_pairs=pairs) == 0.0
+    pred = gt.copy()
+    pred[2, 2:] = pred[1, 2:] + [0.0, 0.3]  # 0.3 m from 1, 0.9 m from 0
+    fl = collision_flags(pred[:, None], types, sizes, scenes, exclude_pairs=pairs)
+    np.testing.assert_array_equal(fl.agent[:, 0], [False, True, True, False])
+    assert fl.num_pairs == 2  # (0, 2), (1, 2); (0, 1) excluded, 3 alone in its scene
 
 
 def test_rate_definitions_golden() -> None:

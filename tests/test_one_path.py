@@ -18,6 +18,7 @@ from simmf.metrics.suite import EvalArrays, best_of_n, score
 from simmf.model import frames as tframes
 from simmf.model.inference import renormalise
 from simmf.predictor import Predictor
+from simmf.scene import AgentType
 from simmf.scene import frames as nframes
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.sources.synthetic import SyntheticConfig, generate_dataset
@@ -98,6 +99,29 @@ def test_eval_arrays_groups_and_subset() -> None:
     assert best_of_n("min_ade", e, 5) == score(e)["min_ade_5"]
     with pytest.raises(KeyError, match="unknown best-of-N metric"):
         best_of_n("bogus", e, 1)
+
+
+def test_collision_rates_of_a_forecaster_that_predicts_the_ground_truth() -> None:
+    """Predicting the ground truth exactly collides as often as the ground truth does (its floor,
+    ``collision_rate_gt``) and never once the ground truth's own overlaps are excluded; a real prediction error
+    (agent 2 driven into agent 0) shows in both rates."""
+    a, k, t = 4, 2, 3
+    gt = np.zeros((a, t, 2))
+    gt[:, :, 0] = np.arange(t) * 1.0
+    gt[1, :, 1], gt[2, :, 1], gt[3, :, 1] = 0.5, 8.0, 30.0  # 0 and 1 overlap in the ground truth
+    pred = np.repeat(gt[:, None], k, axis=1)
+    kw = dict(headings=np.zeros((a, k, t)), prob=np.tile([0.7, 0.3], (a, 1)),
+              types=np.full(a, int(AgentType.PEDESTRIAN)), sizes=np.full((a, 2), 0.8),
+              sample=np.zeros(a, np.int64), clique=np.arange(a), heading0=np.zeros(a), speed0=np.full(a, 2.0),
+              xy0=gt[:, 0] - [1.0, 0.0], map_key=np.full(a, -1, np.int64), dt=0.5, horizon_steps=t)
+    exact = score(EvalArrays(pred=pred, gt=gt, **kw))  # type: ignore[arg-type]
+    assert exact["collision_rate_gt"] == pytest.approx(0.5)
+    assert exact["collision_rate"] == pytest.approx(0.5) and exact["collision_rate_excl_gt"] == 0.0
+    wrong = pred.copy()
+    wrong[2, 0, -1] = gt[0, -1] - [0.0, 0.4]  # most likely world: 2 ends 0.4 m from 0 (0.9 m from 1)
+    off = score(EvalArrays(pred=wrong, gt=gt, **kw))  # type: ignore[arg-type]
+    assert off["collision_rate"] == pytest.approx(0.75) and off["collision_rate_excl_gt"] == pytest.approx(0.5)
+    assert off["collision_rate_gt"] == exact["collision_rate_gt"]
 
 
 def test_torch_frames_match_numpy_frames() -> None:

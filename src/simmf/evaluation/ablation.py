@@ -138,7 +138,8 @@ def summary_line(ev: dict[str, Any], name: str) -> str:
 
 #: The headline numbers of an ablation / demo run, one results record each.
 ABLATION_METRICS: tuple[str, ...] = ("min_ade_1", "min_fde_1", "min_ade_5", "min_fde_5", "min_ade_10", "min_fde_10",
-                                     "fde3@1s", "fde3@2s", "fde3@3s", "fde3@4s", "mac_5", "collision_rate")
+                                     "fde3@1s", "fde3@2s", "fde3@3s", "fde3@4s", "mac_5", "collision_rate",
+                                     "collision_rate_excl_gt", "collision_rate_gt")
 
 
 def check_only_seed(seeds: int, only_seed: int | None) -> None:

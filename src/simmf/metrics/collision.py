@@ -18,6 +18,12 @@ both are present (``mask``). Rates:
   probability; mode 0 without probabilities);
 * per pair (``unit="pair"``): colliding ``(pair, mode)`` mass over the number of same-scene pairs.
 
+Ground-truth boxes overlap now and then (annotation noise, people walking shoulder to shoulder), so a
+forecaster that predicts the ground truth exactly scores above 0. ``exclude_pairs`` drops given pairs from
+the count (their overlaps are not collisions, and in ``unit="pair"`` they leave the denominator);
+:func:`ground_truth_overlap_pairs` gives the pairs that overlap in the ground truth (the evaluator reports
+``collision_rate_excl_gt`` with those pairs excluded, and ``collision_rate_gt``, the ground truth's own rate).
+
 Headings come from ``headings [A, K, T]`` or are derived from the path (:func:`path_headings`).
 """
 
@@ -152,10 +158,25 @@ def _same_scene_pairs(scene: I64, present: B) -> tuple[I64, int]:
     return pairs, int(pairs.shape[0])
 
 
+def _check_pairs(pairs: ArrayLike, a: int) -> I64:
+    q = _to_numpy(pairs)
+    if q.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    if q.ndim != 2 or q.shape[1] != 2 or not np.issubdtype(q.dtype, np.integer) or q.min() < 0 or q.max() >= a:
+        raise ValueError(f"'exclude_pairs' must be integer [Q, 2] agent indices in [0, {a}), got "
+                         f"{list(q.shape)} {q.dtype}")
+    return q.astype(np.int64)
+
+
+def _pair_codes(pairs: I64, a: int) -> I64:
+    """One integer per unordered pair ``[P]``: ``min * A + max``."""
+    return np.minimum(pairs[:, 0], pairs[:, 1]) * a + np.maximum(pairs[:, 0], pairs[:, 1])
+
+
 def collision_flags(pred: ArrayLike, agent_types: ArrayLike, sizes: ArrayLike, scene_ids: ArrayLike | None = None,
         headings: ArrayLike | None = None, init_heading: ArrayLike | None = None, init_xy: ArrayLike | None = None,
         mask: ArrayLike | None = None, method: CollisionMethod = "shapes", centre_threshold: float = 1.0,
-        vehicle_margin: tuple[float, float] = (0.0, 0.0)) -> CollisionFlags:
+        vehicle_margin: tuple[float, float] = (0.0, 0.0), exclude_pairs: ArrayLike | None = None) -> CollisionFlags:
     """Which agents (and pairs) collide in each mode; see the module docstring.
 
     Args:
@@ -168,6 +189,8 @@ def collision_flags(pred: ArrayLike, agent_types: ArrayLike, sizes: ArrayLike, s
         mask: ``[A, T]`` bool, steps at which an agent is present (None: all).
         method: ``"shapes"`` or ``"centre"`` (AV2, distance < ``centre_threshold`` m).
         vehicle_margin: metres added to (length, width) of boxes (ScePT's evaluation uses (1.0, 0.3)).
+        exclude_pairs: ``[Q, 2]`` agent indices of pairs (either order) whose overlaps are not counted; they
+            are also left out of ``pairs`` and ``num_pairs`` (e.g. :func:`ground_truth_overlap_pairs`).
     """
     p = check_pred(pred)
     a, k, t, _ = p.shape
@@ -183,6 +206,9 @@ def collision_flags(pred: ArrayLike, agent_types: ArrayLike, sizes: ArrayLike, s
         raise ValueError(f"'method' must be 'shapes' or 'centre', got {method!r}")
     present = m.any(axis=1)
     pairs, num_pairs = _same_scene_pairs(scene, present)
+    if exclude_pairs is not None:
+        keep = ~np.isin(_pair_codes(pairs, a), _pair_codes(_check_pairs(exclude_pairs, a), a))
+        pairs, num_pairs = pairs[keep], int(keep.sum())
 
     is_disc = types == int(AgentType.PEDESTRIAN)
     if method == "shapes":
@@ -288,3 +314,18 @@ def collision_rate(pred: ArrayLike, agent_types: ArrayLike, sizes: ArrayLike, sc
     else:
         raise ValueError(f"'reduce' must be 'mean' or 'most_likely', got {reduce!r}")
     return float(mass / fl.num_pairs)
+
+
+def ground_truth_overlap_pairs(gt: ArrayLike, agent_types: ArrayLike, sizes: ArrayLike,
+        scene_ids: ArrayLike | None = None, **kwargs: Any) -> I64:
+    """The same-scene pairs ``[Q, 2]`` (``i < j``) whose ground-truth shapes ``gt [A, T, 2]`` (m) overlap at some
+    step; ``kwargs`` go to :func:`collision_flags` (``init_heading`` and ``init_xy`` give box headings from
+    the ground-truth path, ``mask`` the steps present)."""
+    g = _to_numpy(gt)
+    if g.ndim != 3 or g.shape[-1] != 2:
+        raise ValueError(f"'gt' must have shape [A, T, 2] (metres), got {list(g.shape)}")
+    if kwargs.get("headings") is not None:
+        kwargs["headings"] = _to_numpy(kwargs["headings"])[:, None]
+    fl = collision_flags(g[:, None], agent_types, sizes, scene_ids, **kwargs)
+    return fl.pairs[fl.pair[:, 0]]
+

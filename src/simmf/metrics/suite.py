@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from simmf.maps.vector_map import VectorMap
 from simmf.metrics.brier import brier_min_fde
-from simmf.metrics.collision import Reduce, collision_rate
+from simmf.metrics.collision import Reduce, collision_rate, ground_truth_overlap_pairs
 from simmf.metrics.common import F64, I64, B, mean_finite
 from simmf.metrics.displacement import fde_at_horizons, min_ade, min_fde, scept_ade
 from simmf.metrics.joint import joint_min_ade, joint_min_fde
@@ -149,10 +149,20 @@ def _fde_at_horizons(e: EvalArrays) -> dict[str, float]:
 
 
 def _collisions(e: EvalArrays) -> dict[str, float]:
+    """``collision_rate`` (most likely world), ``collision_rate_weighted`` (probability-weighted), the ground
+    truth's own rate ``collision_rate_gt`` (the floor of the first) and ``collision_rate_excl_gt`` (most likely
+    world, pairs that overlap in the ground truth not counted)."""
     reductions: tuple[tuple[str, Reduce], ...] = (("", "most_likely"), ("_weighted", "mean"))
-    return {f"collision_rate{suffix}": collision_rate(e.pred, e.types, e.sizes, e.sample, prob=e.prob, reduce=reduce,
-                                                      headings=e.headings)
-            for suffix, reduce in reductions}
+    out = {f"collision_rate{suffix}": collision_rate(e.pred, e.types, e.sizes, e.sample, prob=e.prob, reduce=reduce,
+                                                     headings=e.headings)
+           for suffix, reduce in reductions}
+    gt_pairs = ground_truth_overlap_pairs(e.gt, e.types, e.sizes, e.sample, init_heading=e.heading0, init_xy=e.xy0)
+    in_gt_overlap = np.zeros(e.num_agents)
+    in_gt_overlap[gt_pairs.reshape(-1)] = 1.0
+    out["collision_rate_gt"] = mean_finite(in_gt_overlap)
+    out["collision_rate_excl_gt"] = collision_rate(e.pred, e.types, e.sizes, e.sample, prob=e.prob,
+                                                   reduce="most_likely", headings=e.headings, exclude_pairs=gt_pairs)
+    return out
 
 
 def _offroad(e: EvalArrays) -> dict[str, float]:
