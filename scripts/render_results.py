@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import re
 import sys
@@ -23,6 +24,12 @@ from simmf.evaluation.benchmarks import SCEPT_ORIGINAL_ETH_UCY, SCEPT_ORIGINAL_S
 from simmf.evaluation.results import Record, fmt_mean_std, read_records, render_table, select
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+#: The ETH/UCY runs made with the agglomerated cliques, before the ``eth_ucy`` preset took ScePT's clique split
+#: (``split_method: scept``); the analyses made on them (CVaR scope, ranking loss, mode selection, the first
+#: simmf-vs-scept runs) read them from here.
+AGGLOMERATE = Path("diagnostics") / "eth_ucy_agglomerate.json"
 
 
 def _one(recs: list[Record], **where: object) -> Record | None:
@@ -36,25 +43,36 @@ def _pair(recs: list[Record], n: int, where: dict[str, object], digits: int = 3)
     return f"{fmt_mean_std(a, digits)} / {fmt_mean_std(f, digits)}"
 
 
+def _calibration_row(recs: list[Record], split: str, label: str, orig: dict[int, tuple[float, float]]) -> str | None:
+    """One row of :func:`eth_ucy_calibration`: the scept preset's joint-mode records of ``split`` in ``recs``
+    against the original ScePT's ``orig`` (None without records)."""
+    where: dict[str, object] = {"split": split, "method": "scept", "modes": "joint"}
+    r20 = _one(recs, metric="min_fde_20", **where)
+    if r20 is None:
+        return None
+    ratios = []
+    for n in (5, 20):
+        a, f = (_one(recs, metric=f"min_{m}_{n}", **where) for m in ("ade", "fde"))
+        ratios.append(f"{a.value / orig[n][0]:.2f}, {f.value / orig[n][1]:.2f}" if a and f else "–")
+    wall = f"{r20.train_wall_s / 60:.0f}" if r20.train_wall_s else "–"
+    return "| " + " | ".join([split, label, *[_pair(recs, n, where) for n in (1, 5, 20)], f"{r20.scored_agents:,}",
+                              str(r20.train_steps), wall, str(r20.threads or "–"), *ratios]) + " |"
+
+
 def eth_ucy_calibration(results: Path) -> str:
-    """The scept preset (ours, joint modes, end of the step budget) next to the original ScePT."""
-    recs = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
+    """The scept preset (ours, joint modes, end of the step budget; with ScePT's clique split and, before, with
+    agglomerated cliques) next to the original ScePT."""
+    now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
+    before = [r for r in read_records(results / AGGLOMERATE) if not r.curve]
     head = ["split", "model", "N = 1 minADE / minFDE", "N = 5", "N = 20", "scored agents", "steps",
             "train wall (min)", "threads", "ours / original at N = 5 (ADE, FDE)", "at N = 20"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for split, orig in SCEPT_ORIGINAL_ETH_UCY.items():
-        where: dict[str, object] = {"split": split, "method": "scept", "modes": "joint"}
-        r20 = _one(recs, metric="min_fde_20", **where)
-        if r20 is None:
+        rows = [_calibration_row(now, split, "`scept` preset (this repo), ScePT's clique split", orig),
+                _calibration_row(before, split, "`scept` preset, agglomerated cliques (before)", orig)]
+        if rows[0] is None:
             continue
-        ratios = []
-        for n in (5, 20):
-            a, f = (_one(recs, metric=f"min_{m}_{n}", **where) for m in ("ade", "fde"))
-            ratios.append(f"{a.value / orig[n][0]:.2f}, {f.value / orig[n][1]:.2f}" if a and f else "–")
-        wall = f"{r20.train_wall_s / 60:.0f}" if r20.train_wall_s else "–"
-        lines.append("| " + " | ".join([
-            split, "`scept` preset (this repo)", *[_pair(recs, n, where) for n in (1, 5, 20)],
-            f"{r20.scored_agents:,}", str(r20.train_steps), wall, str(r20.threads or "–"), *ratios]) + " |")
+        lines.extend(r for r in rows if r is not None)
         lines.append("| " + " | ".join([
             split, "original ScePT (NVlabs code, this machine type)",
             *[f"{orig[n][0]:.3f} / {orig[n][1]:.3f}" for n in (1, 5, 20)],
@@ -63,8 +81,9 @@ def eth_ucy_calibration(results: Path) -> str:
 
 
 def eth_ucy_variants(results: Path) -> str:
-    """Every model variant on every split run, joint and per-agent modes, best of 20 (mean ± std)."""
-    recs = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
+    """Every model variant on every split run with the agglomerated cliques (:data:`AGGLOMERATE`), joint and
+    per-agent modes, best of 20 (mean ± std)."""
+    recs = [r for r in read_records(results / AGGLOMERATE) if not r.curve]
     splits = sorted({r.split for r in recs}, key=lambda s: (s == "average", s))
     rows = []
     for method, modes in sorted({(r.method, r.modes) for r in recs}):
@@ -95,7 +114,7 @@ def eth_ucy_cvar_scope(results: Path) -> str:
     """The scept preset with the CVaR re-weighting taken per clique (the run before ``loss.cvar_scope``,
     ``results/diagnostics/eth_ucy_scept_clique_cvar.json``) and per agent (ScePT's, the current preset)."""
     recs = [*read_records(results / "diagnostics" / "eth_ucy_scept_clique_cvar.json"),
-            *[r for r in read_records(results / "eth_ucy.json") if not r.curve]]
+            *[r for r in read_records(results / AGGLOMERATE) if not r.curve]]
     return _before_after(recs, "CVaR taken per", (("clique (before)", "scept_clique_cvar"),
                                                   ("agent (ScePT's)", "scept")))
 
@@ -103,7 +122,7 @@ def eth_ucy_cvar_scope(results: Path) -> str:
 def eth_ucy_ranking(results: Path) -> str:
     """The scept preset (ScePT's loss, ``results/eth_ucy.json``) and the same with the mode-ranking
     cross-entropy (``loss.ranking_weight: 1``, ``results/diagnostics/eth_ucy_scept_ranking.json``)."""
-    now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
+    now = [r for r in read_records(results / AGGLOMERATE) if not r.curve]
     ranked = [r for r in read_records(results / "diagnostics" / "eth_ucy_scept_ranking.json") if not r.curve]
     recs = [*now, *[dataclasses.replace(r, method="scept_ranking") for r in ranked if r.method == "scept"]]
     return _before_after(recs, "loss", (("ScePT's (the preset)", "scept"),
@@ -115,7 +134,7 @@ def eth_ucy_selection(results: Path) -> str:
     benchmark's default (``results/eth_ucy.json``), ScePT's evaluation protocol (N decoded for each N,
     Hamming rule over a 256-candidate pool) and the same with coverage selection
     (``results/diagnostics/eth_ucy_selection_{hamming,coverage}.json``), next to the original ScePT."""
-    now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
+    now = [r for r in read_records(results / AGGLOMERATE) if not r.curve]
     recs = list(now)
     rows = [("top N of 20 by probability, Hamming ≥ 2, pool 3N (the default)", "scept")]
     for rule, label in (("hamming", "N decoded per N, Hamming ≥ 2, pool 256 (ScePT's protocol)"),
@@ -170,10 +189,10 @@ def eth_ucy_dropout(results: Path) -> str:
     return _compare_seeded((arms[0], arms[1]))
 
 
-def eth_ucy_seeds(results: Path) -> str:
-    """simmf against the scept preset, the same data, steps and seeds (joint modes, 3 seeds, 250 steps;
-    ``results/diagnostics/eth_ucy_seeds.json``), with a verdict per metric."""
-    path = results / "diagnostics" / "eth_ucy_seeds.json"
+def eth_ucy_seeds(results: Path, name: str = "eth_ucy_seeds.json") -> str:
+    """simmf against the scept preset, the same data, steps and seeds (joint modes, 3 seeds;
+    ``results/diagnostics/<name>``), with a verdict per metric and each arm's training cost."""
+    path = results / "diagnostics" / name
     recs = [r for r in read_records(path) if r.modes == "joint" and not r.curve] if path.is_file() else []
     arms = tuple((f"`{m}`", [r for r in recs if r.method == m]) for m in ("simmf", "scept"))
     if not all(r for _, r in arms):
@@ -184,10 +203,27 @@ def eth_ucy_seeds(results: Path) -> str:
     return _compare_seeded((arms[0], arms[1])) + f"\n\nTraining: {cost}."
 
 
+def eth_ucy_clique_counts(results: Path) -> str:
+    """Training cliques per epoch on zara1's training files per clique split method
+    (``scripts/eth_ucy_clique_counts.py`` -> ``results/diagnostics/eth_ucy_clique_counts.json``), next to
+    what the original ScePT ran (182 iterations of 256 cliques per epoch)."""
+    data = json.loads((results / "diagnostics" / "eth_ucy_clique_counts.json").read_text())
+    lines = ["| clique split | training timesteps | cliques per epoch (ScePT's timesteps) | mean clique size | "
+             "iterations of 256 |", "|---|---|---|---|---|"]
+    label = {"scept": "`split_method: scept` (ScePT's recursive Louvain, now in the `eth_ucy` preset)",
+             "agglomerate": "`split_method: agglomerate` (before)"}
+    for r in data["counts"]:
+        lines.append(f"| {label.get(r['split_method'], r['split_method'])} | {r['samples']:,} | "
+                     f"{r['cliques_scept_range']:,} | {r['mean_size_scept_range']:.2f} | "
+                     f"{r['iterations_of_256_scept_range']:.1f} |")
+    lines.append(f"| original ScePT ({data['scene']}, its run log: 1,274 iterations in 7 epochs) | | | | 182 |")
+    return "\n".join(lines)
+
+
 def eth_ucy_same_steps(results: Path) -> str:
     """Every model variant's kept checkpoints at the steps that more than one variant reached (joint modes,
     seed 0): a same-data, same-steps comparison (one seed, so a difference is not yet a claim)."""
-    recs = [r for r in read_records(results / "eth_ucy.json") if r.modes == "joint" and r.train_steps]
+    recs = [r for r in read_records(results / AGGLOMERATE) if r.modes == "joint" and r.train_steps]
     by_step: dict[tuple[str, int], set[str]] = {}
     for r in recs:
         by_step.setdefault((r.split, int(r.train_steps or 0)), set()).add(r.method)
@@ -408,11 +444,13 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "nuscenes_mini_notes": lambda r: dataset_notes(r, "nuscenes_mini"),
     "eth_ucy_calibration_notes": eth_ucy_calibration_notes,
     "eth_ucy_same_steps": eth_ucy_same_steps,
+    "eth_ucy_clique_counts": eth_ucy_clique_counts,
     "eth_ucy_cvar_scope": eth_ucy_cvar_scope,
     "eth_ucy_ranking": eth_ucy_ranking,
     "eth_ucy_selection": eth_ucy_selection,
     "eth_ucy_dropout": eth_ucy_dropout,
     "eth_ucy_seeds": eth_ucy_seeds,
+    "eth_ucy_seeds_agglomerate": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_agglomerate.json"),
     "demo_notes": demo_notes,
     "demo_before": demo_before,
     "eth_ucy_calibration": eth_ucy_calibration,

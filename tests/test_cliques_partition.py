@@ -40,7 +40,7 @@ def check(adj: sp.csr_matrix, active: np.ndarray, labels: np.ndarray, max_size: 
             assert k == 1
 
 
-@pytest.mark.parametrize("method", ["agglomerate", "louvain", "greedy"])
+@pytest.mark.parametrize("method", ["agglomerate", "louvain", "greedy", "scept"])
 def test_partition_invariants_on_random_graphs(method: str) -> None:
     rng = np.random.default_rng(0)
     for trial in range(60):
@@ -92,6 +92,42 @@ def test_louvain_failure_falls_back_to_greedy(monkeypatch: pytest.MonkeyPatch) -
     check(adj, np.ones(30, bool), labels, 4)
     # the resolution was doubled before giving up
     assert calls[: P.LOUVAIN_DOUBLINGS + 1] == [2.0**k for k in range(P.LOUVAIN_DOUBLINGS + 1)]
+
+
+def test_scept_split_breaks_a_crowd_into_single_agents_and_keeps_small_groups() -> None:
+    """ScePT's split (python-louvain 0.16 semantics, resolution max(W) = 10): in two tight triangles (weight 10)
+    joined by a weak edge (weight 1), a 6-agent component over the cap of 5, no merge gains enough against
+    the null model scaled by 10 (gain 10 - 10 * 20 * 20 / 122 < 0), so every agent ends alone, where the
+    agglomeration keeps both triangles; a lone triangle (within the cap) stays whole in both."""
+    tri = [(0, 1), (1, 2), (0, 2)]
+    edges = tri + [(a + 3, b + 3) for a, b in tri] + [(2, 3)] + [(a + 6, b + 6) for a, b in tri]
+    w = [10.0] * 6 + [1.0] + [10.0] * 3
+    r, c = zip(*edges, strict=True)
+    adj = sp.coo_matrix((w, (r, c)), shape=(9, 9))
+    adj = (adj + adj.T).tocsr()
+    act = np.ones(9, bool)
+    assert P.partition(adj, act, 5, method="scept").tolist() == [0, 1, 2, 3, 4, 5, 6, 6, 6]
+    assert P.partition(adj, act, 5, method="agglomerate").tolist() == [0, 0, 0, 1, 1, 1, 2, 2, 2]
+
+
+def test_scept_split_resolution_schedule(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Louvain runs at max(W) of the part, times 0.9 while it returns one community, until below 0.1; then
+    the greedy grouping keeps the cap (ScePT would leave the part oversize)."""
+    calls: list[float] = []
+
+    def one_community(g: nx.Graph, **kw: object) -> list[set[int]]:
+        calls.append(float(kw["resolution"]))  # type: ignore[arg-type]
+        return [set(g.nodes)]
+
+    monkeypatch.setattr(nx.community, "louvain_communities", one_community)
+    rng = np.random.default_rng(7)
+    adj = random_graph(rng, 12, 1.0)
+    labels = P.partition(adj, np.ones(12, bool), 4, method="scept")
+    check(adj, np.ones(12, bool), labels, 4)
+    want = [float(adj.max())]
+    while want[-1] >= P.SCEPT_MIN_RESOLUTION:
+        want.append(want[-1] * P.SCEPT_RESOLUTION_DECAY)
+    np.testing.assert_allclose(calls, want)
 
 
 def test_greedy_groups_cover_and_respect_size() -> None:

@@ -196,3 +196,26 @@ def test_bundled_eth_ucy_model_beats_constant_velocity_on_the_held_out_scene(zar
     assert np.mean(ours) < 0.85 * np.mean(cv), (np.mean(ours), np.mean(cv))  # 0.74 vs 0.97 m when shipped
     with pytest.raises(ValueError, match="unknown pretrained model"):
         Predictor.pretrained("nowhere")
+
+
+def test_eth_ucy_preset_forms_scept_sized_cliques_on_crowded_real_frames(root: Path) -> None:
+    """The eth_ucy train preset's cliques (ScePT's split) on the crowded students003 training file: the
+    original ScePT's training set is mostly single agents (46,503 cliques of mean size 1.13 on zara1's seven
+    training files), and so is ours, where the agglomeration groups the same frames into cliques of 3-4."""
+    from simmf.cliques import CliqueConfig, CliqueFormer
+    from simmf.training.config import load_train_config
+
+    sc = EthUcySource(root, "zara1").load_scene("train/students003_train")
+    over = load_train_config("eth_ucy").clique_overrides
+    sizes = {}
+    for method, extra in (("scept", {}), ("agglomerate", {"split_method": "agglomerate"})):
+        former = CliqueFormer(CliqueConfig.preset("scept", **(over | extra)))
+        per = []
+        for t in range(7, sc.num_timesteps - 12, 10):
+            lab = former.form(sc, t).clique_ids
+            lab = lab[lab >= 0]
+            per.append(np.bincount(lab))
+        allsz = np.concatenate(per)
+        assert allsz.max() <= over["max_clique_size"]
+        sizes[method] = float(allsz.mean())
+    assert sizes["scept"] < 1.5 < 2.5 < sizes["agglomerate"]

@@ -159,8 +159,10 @@ class CliqueConfig:
     Partition (:mod:`simmf.cliques.partition`): ``edge_threshold`` (an edge counts when ``alpha >
     edge_threshold``), ``max_clique_size``, ``split_method`` (``"agglomerate"``, the default: a
     bounded size-constrained agglomeration in numpy, about linear in the edges; ``"louvain"``: seeded
-    networkx Louvain with a greedy fallback, as before; ``"greedy"``: the greedy grouping only),
-    ``merge_small_cliques`` (louvain / greedy: re-merge fragments joined by edges while they fit),
+    networkx Louvain with a greedy fallback, as before; ``"greedy"``: the greedy grouping only;
+    ``"scept"``: ScePT's own recursive Louvain split as it runs with python-louvain 0.16, mostly single
+    agents out of crowded components, never merged), ``merge_small_cliques`` (louvain / greedy: re-merge
+    fragments joined by edges while they fit),
     ``louvain_resolution`` (networkx Louvain's starting resolution), ``louvain_max_level`` (Louvain
     levels per call, None: all), ``seed`` (Louvain's seed, so results are deterministic).
 
@@ -245,8 +247,8 @@ class CliqueConfig:
         if self.louvain_max_level is not None:
             check("louvain_max_level", isinstance(self.louvain_max_level, int) and self.louvain_max_level >= 1,
                   "None or an integer >= 1")
-        if self.split_method not in ("agglomerate", "louvain", "greedy"):
-            raise ValueError("CliqueConfig.split_method must be 'agglomerate', 'louvain' or 'greedy', "
+        if self.split_method not in ("agglomerate", "louvain", "greedy", "scept"):
+            raise ValueError("CliqueConfig.split_method must be 'agglomerate', 'louvain', 'greedy' or 'scept', "
                              f"got {self.split_method!r}")
         kinds = frozenset(DividerKind.parse(k) for k in self.barrier_kinds)
         object.__setattr__(self, "barrier_kinds", kinds)

@@ -18,6 +18,17 @@ components then a community split.
    which undoes the fragmentation of recursive splitting (measured on the benchmark's built-in
    grid town with 1,000 agents: the share of edge weight kept inside cliques rose from 0.33 to 0.44).
 
+``"scept"`` (:func:`scept_split`) is ScePT's own split (``break_graph_recur`` in its
+``model/dataset/preprocessing.py``) as it runs with python-louvain 0.16, the version a ``pip install`` gives:
+a component larger than ``max_size`` goes through full Louvain at resolution ``max(W)`` of its edges
+(x 0.9 while it stays one community, down to 0.1), and every part still too large goes through the same
+step at its own ``max(W)``; nothing is merged afterwards. python-louvain 0.16 scales the null-model term
+by the resolution, as networkx does, so a resolution of ``max(W)`` (``R / d`` >= 1) breaks a crowded
+component into mostly single agents: on the seven zara1 training files this gives 46,503 training cliques
+of mean size 1.13 (43,190 singletons), the 182 iterations of 256 cliques per epoch that the original ScePT
+ran here, where python-louvain 0.15 (resolution on the edge term) would give 16,580 cliques of mean size 3.17
+and our agglomeration 15,000. Components of at most ``max_size`` stay whole in every method.
+
 Every node ends in exactly one clique; isolated nodes are singletons. Clique ids are ordered by
 their smallest member, so ids are deterministic.
 
@@ -167,6 +178,37 @@ def split_graph(a: Adjacency, part: list[int], max_size: int, resolution: float 
         comms, used = found
         for c in comms:
             stack.extend((comp, used) for comp in _components(a, c))
+    return out
+
+
+#: ScePT's Louvain resolution schedule: start at max(W), times this while one community (python-louvain 0.16).
+SCEPT_RESOLUTION_DECAY = 0.9
+#: ... until the resolution falls below this.
+SCEPT_MIN_RESOLUTION = 0.1
+
+
+def scept_split(a: Adjacency, part: list[int], max_size: int, seed: int = 0) -> list[list[int]]:
+    """ScePT's recursive split of the connected subgraph of ``a`` on ``part`` (module docstring, ``"scept"``):
+    groups of at most ``max_size``. Where ScePT leaves a part it cannot split oversize, the greedy grouping
+    takes over (the model enumerates at most ``K ** max_size`` joint modes)."""
+    out: list[list[int]] = []
+    stack: list[list[int]] = [sorted(part)]
+    while stack:
+        nodes = stack.pop()
+        if len(nodes) <= max_size:
+            out.append(nodes)
+            continue
+        g = _graph(a, nodes)
+        res = max(w for _, _, w in g.edges(data="weight"))
+        comms = nx.community.louvain_communities(g, weight="weight", resolution=res, seed=seed)
+        while len(comms) == 1 and res >= SCEPT_MIN_RESOLUTION:
+            res *= SCEPT_RESOLUTION_DECAY
+            comms = nx.community.louvain_communities(g, weight="weight", resolution=res, seed=seed)
+        if len(comms) == 1:
+            out.extend(greedy_groups(a, nodes, max_size))
+            continue
+        for c in comms:
+            stack.extend(_components(a, sorted(c)))
     return out
 
 
@@ -438,7 +480,7 @@ def agglomerate(adj: sp.csr_matrix, active: NDArray[np.bool_], max_size: int) ->
     return agglomerate_edges(adj.shape[0], i, j, w, np.asarray(active, dtype=bool), max_size)
 
 
-SPLIT_METHODS: tuple[str, ...] = ("agglomerate", "louvain", "greedy")
+SPLIT_METHODS: tuple[str, ...] = ("agglomerate", "louvain", "greedy", "scept")
 
 
 def partition(
@@ -455,9 +497,10 @@ def partition(
     ``adj [N, N]`` (edges between active nodes only; weights > 0).
 
     ``method``: ``"agglomerate"`` (default; :func:`agglomerate`, about linear in the edges),
-    ``"louvain"`` (module docstring, steps 1-3) or ``"greedy"`` (the greedy grouping directly);
-    ``merge``: finish ``"louvain"`` / ``"greedy"`` with :func:`merge_small_cliques` (the agglomeration
-    already ends with no two cliques joined by an edge that fit together); ``resolution``, ``seed``,
+    ``"louvain"`` (module docstring, steps 1-3), ``"greedy"`` (the greedy grouping directly) or ``"scept"``
+    (ScePT's split, :func:`scept_split`; never merged); ``merge``: finish ``"louvain"`` / ``"greedy"`` with
+    :func:`merge_small_cliques` (the agglomeration already ends with no two cliques joined by an edge that
+    fit together); ``resolution``, ``seed``,
     ``max_level``: Louvain's starting resolution, seed and levels per call (None: until no gain).
     """
     n = adj.shape[0]
@@ -480,14 +523,16 @@ def partition(
         comp = nodes[g]
         if comp.size <= max_size:
             parts.append(comp)
-        elif method == "greedy":
-            groups = greedy_groups(component_adjacency(adj, comp), list(range(comp.size)), max_size)
+        elif method in ("greedy", "scept"):
+            a = component_adjacency(adj, comp)
+            groups = (greedy_groups(a, list(range(comp.size)), max_size) if method == "greedy"
+                      else scept_split(a, list(range(comp.size)), max_size, seed))
             parts.extend(comp[np.asarray(p, dtype=np.int64)] for p in groups)
         else:
             parts.extend(split_component(adj, comp, max_size, resolution, seed, max_level))
     for cid, p in enumerate(parts):
         labels[p] = cid
-    if merge:
+    if merge and method != "scept":
         labels = merge_small_cliques(adj, labels, max_size)
     return _relabel(labels)
 

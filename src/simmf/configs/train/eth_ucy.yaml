@@ -29,6 +29,11 @@ cliques: scept
 clique_overrides:
   horizon_steps: 13
   max_clique_size: 5
+  # ScePT's recursive Louvain split as it runs (python-louvain 0.16): resolution max(R / d) of the component,
+  # uncapped, breaks crowded components into mostly single agents (zara1 training: 47,621 cliques of mean
+  # size 1.13 against ScePT's 46,503 / 1.13; see simmf.cliques.partition)
+  split_method: scept
+  alpha_cap: 1000000.0
   distance_radius: {VV: 20.0, VP: 5.0, VC: 10.0, PP: 4.0, PC: 4.0, CC: 5.0}   # ScePT peds: PP 4 m
   max_neighbours: null   # every pair within reach, as ScePT's adjacency (and the recorded calibration runs)
 data:
