@@ -175,6 +175,22 @@ def _compare_seeded(arms: tuple[tuple[str, list[Record]], tuple[str, list[Record
     return "\n".join(lines) + "\n\n" + "; ".join(verdicts) + "."
 
 
+def eth_ucy_potential_init(results: Path) -> str:
+    """The scept preset with ScePT's clique split, 250 steps on zara1, 3 seeds: default potential
+    initialisation (the scept arm of ``results/diagnostics/eth_ucy_seeds.json``) against output layers x 10
+    (``latent.potential_init_scale=10``, ``results/diagnostics/eth_ucy_potential_init.json``)."""
+    base = results / "diagnostics" / "eth_ucy_seeds.json"
+    scaled = results / "diagnostics" / "eth_ucy_potential_init.json"
+    if not (base.is_file() and scaled.is_file()):
+        return "- Not run yet."
+    pick = [("default initialisation", base), ("`potential_init_scale=10`", scaled)]
+    arms = tuple((label, [r for r in read_records(path) if r.method == "scept" and r.modes == "joint" and not r.curve
+                          and r.split == "zara1"]) for label, path in pick)
+    if not all(r for _, r in arms):
+        return "- Not run yet."
+    return _compare_seeded((arms[0], arms[1]))
+
+
 def eth_ucy_dropout(results: Path) -> str:
     """The scept preset with the ranking loss, 200 steps on zara1, 3 seeds, with its encoding dropout (0.25,
     ScePT's) and without (``results/diagnostics/eth_ucy_scept_dropout_{0.25,0}.json``)."""
@@ -449,6 +465,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_ranking": eth_ucy_ranking,
     "eth_ucy_selection": eth_ucy_selection,
     "eth_ucy_dropout": eth_ucy_dropout,
+    "eth_ucy_potential_init": eth_ucy_potential_init,
     "eth_ucy_seeds": eth_ucy_seeds,
     "eth_ucy_seeds_agglomerate": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_agglomerate.json"),
     "demo_notes": demo_notes,

@@ -262,3 +262,33 @@ def test_select_beam_diversity_and_padding() -> None:
     g = torch.Generator().manual_seed(0)
     idx, ok = select_beam(rank, prefix, cand, 2, 2, num_random=2, generator=g)
     assert ok.all() and sorted(idx[0].tolist()) == [0, 1, 2, 3]
+
+
+@pytest.mark.parametrize("hidden", [(64, 64), ()])
+def test_potential_init_scale_scales_the_output_layers_only(hidden: tuple[int, ...]) -> None:
+    """``potential_init_scale`` multiplies the potentials' output layers at initialisation (nothing else, no
+    random draws), so the tables start further from uniform; 1 is the default initialisation exactly."""
+    from simmf.model.latent import FactorPotentials
+
+    def make(scale: float) -> FactorPotentials:
+        torch.manual_seed(3)
+        return FactorPotentials(10, 6, 8, 12, 6, hidden, scale)
+
+    ref, one, big = make(1.0), make(1.0), make(10.0)
+    outs = {id(m) for m in big.output_layers()}
+    names_out = {n for n, m in big.named_modules() if id(m) in outs}
+    for (name, p_ref), (_, p_one), (_, p_big) in zip(ref.named_parameters(), one.named_parameters(),
+                                                     big.named_parameters(), strict=True):
+        torch.testing.assert_close(p_one, p_ref, rtol=0, atol=0)
+        scaled = name.rsplit(".", 1)[0] in names_out
+        torch.testing.assert_close(p_big, p_ref * (10.0 if scaled else 1.0), rtol=0, atol=0)
+    assert len(names_out) == (2 if hidden else 4)
+    torch.manual_seed(0)
+    xs, xd, ps, pd = torch.randn(5, 10), torch.randn(5, 3, 6), torch.randn(4, 8), torch.randn(4, 3, 12)
+
+    def node_spread(m: FactorPotentials) -> float:
+        node_pre, pair_pre = m.prepare(xs, ps)
+        f, _ = m(node_pre, xd, pair_pre, pd)
+        return float((f - f.mean(-1, keepdim=True)).abs().mean())
+
+    assert node_spread(big) > 5 * node_spread(ref)  # log potentials about 10 times as far from uniform

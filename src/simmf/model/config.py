@@ -131,6 +131,11 @@ class LatentConfig:
     ``KL(p || q)``; ``kl_reduction`` ``"mean"`` over cliques or ScePT's ``"sum"`` over the cliques of a
     batch; ``free_bits_nats``: each latent step's KL below this many nats costs nothing (the term is
     ``max(KL, free_bits)``), which keeps the posterior from collapsing onto the prior.
+
+    ``potential_init_scale``: the output layers of the prior's and posterior's potential MLPs start with
+    their default initial weights and biases times this factor (1: PyTorch's default). Near-uniform initial
+    tables are a fixed point of ScePT's CVaR matching: once the best mode's posterior mass reaches the CVaR
+    level, its weight is constant and the posterior gets no gradient from the matching term.
     """
 
     num_categories: int = 4
@@ -150,6 +155,7 @@ class LatentConfig:
     kl_direction: str = "q_p"
     kl_reduction: str = "mean"
     free_bits_nats: float = 0.0
+    potential_init_scale: float = 1.0
 
 
 def _default_limits() -> dict[str, tuple[float, float]]:
@@ -386,6 +392,7 @@ def validate(cfg: ModelConfig) -> None:
     _require(la.kl_reduction in ("mean", "sum"), "latent.kl_reduction",
              f"must be 'mean' or 'sum', got {la.kl_reduction!r}")
     _require(la.free_bits_nats >= 0, "latent.free_bits_nats", "must be >= 0 nats")
+    _require(la.potential_init_scale > 0, "latent.potential_init_scale", "must be > 0")
     p = cfg.policy
     _require(p.hidden >= 1 and p.interaction_hidden >= 1, "policy.hidden", "must be >= 1")
     _require(p.guide_hidden >= 1, "policy.guide_hidden", "must be >= 1")

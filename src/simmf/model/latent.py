@@ -350,7 +350,7 @@ class FactorPotentials(nn.Module):
     """
 
     def __init__(self, node_static: int, node_dynamic: int, pair_static: int, pair_dynamic: int,
-                 num_categories: int, hidden: tuple[int, ...]) -> None:
+                 num_categories: int, hidden: tuple[int, ...], init_scale: float = 1.0) -> None:
         super().__init__()
         self.k = num_categories
         k = num_categories
@@ -362,6 +362,21 @@ class FactorPotentials(nn.Module):
         self.pair_d = nn.Linear(pair_dynamic, first_p, bias=False)
         self.node_tail: nn.Module = nn.Sequential(nn.ReLU(), mlp([*hidden, k])) if hidden else nn.Identity()
         self.pair_tail: nn.Module = nn.Sequential(nn.ReLU(), mlp([*hidden, k * k])) if hidden else nn.Identity()
+        if init_scale != 1.0:  # LatentConfig.potential_init_scale: start the tables further from uniform
+            with torch.no_grad():
+                for out in self.output_layers():
+                    out.weight.mul_(init_scale)
+                    if out.bias is not None:
+                        out.bias.mul_(init_scale)
+
+    def output_layers(self) -> list[nn.Linear]:
+        """The Linear layers that produce the node and pair potentials: each tail's last one (both first-layer
+        halves when there are no hidden layers)."""
+        out: list[nn.Linear] = []
+        for tail, first in ((self.node_tail, (self.node_s, self.node_d)), (self.pair_tail, (self.pair_s, self.pair_d))):
+            found = [m for m in tail.modules() if isinstance(m, nn.Linear)]
+            out.extend(found[-1:] if found else first)
+        return out
 
     def prepare(self, node_static: Tensor, pair_static: Tensor) -> tuple[Tensor, Tensor]:
         """First-layer static terms: ``[A, Ds] -> [A, H]`` and ``[E, Ps] -> [E, H]``."""

@@ -245,9 +245,10 @@ class SIMMF(nn.Module):
         self.fut_enc = FutureEncoder(e.future_hidden, e.position_scale_m, e.velocity_scale_mps)
         df = 2 * e.future_hidden
         # potentials: static inputs (x_i; e_ij) and dynamic ones (h_i; h_i, h_j, rel_ij; + future for q)
-        self.prior = FactorPotentials(x_dim, hp, e.edge_hidden, 2 * hp + pair_dim, k, cfg.latent.potential_hidden)
+        self.prior = FactorPotentials(x_dim, hp, e.edge_hidden, 2 * hp + pair_dim, k, cfg.latent.potential_hidden,
+                                      cfg.latent.potential_init_scale)
         self.posterior = FactorPotentials(x_dim, hp + df, e.edge_hidden, 2 * hp + pair_dim + 2 * df, k,
-                                          cfg.latent.potential_hidden)
+                                          cfg.latent.potential_hidden, cfg.latent.potential_init_scale)
         self.generator: torch.Generator | None = None
 
     # ------------------------------------------------------------------ bookkeeping
