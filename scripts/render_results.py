@@ -31,6 +31,18 @@ ROOT = Path(__file__).resolve().parents[1]
 #: simmf-vs-scept runs) read them from here.
 AGGLOMERATE = Path("diagnostics") / "eth_ucy_agglomerate.json"
 
+#: The row label of the current calibration run (``results/eth_ucy.json``).
+NOW_LABEL = "`scept` preset (this repo), ScePT's clique split"
+
+#: Earlier full-budget calibration runs of the scept preset, newest first, each (results file, row label):
+#: drawn under the current one (``results/eth_ucy.json``) in :func:`eth_ucy_calibration`; a missing file is
+#: skipped.
+CALIBRATION_BEFORE: tuple[tuple[Path, str], ...] = (
+    (Path("diagnostics") / "eth_ucy_split_init1.json",
+     "`scept` preset, ScePT's clique split, default potential initialisation (before)"),
+    (AGGLOMERATE, "`scept` preset, agglomerated cliques (before)"),
+)
+
 
 def _one(recs: list[Record], **where: object) -> Record | None:
     hit = select(recs, **where)
@@ -63,13 +75,14 @@ def eth_ucy_calibration(results: Path) -> str:
     """The scept preset (ours, joint modes, end of the step budget; with ScePT's clique split and, before, with
     agglomerated cliques) next to the original ScePT."""
     now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
-    before = [r for r in read_records(results / AGGLOMERATE) if not r.curve]
+    before = [([r for r in read_records(results / path) if not r.curve], label)
+              for path, label in CALIBRATION_BEFORE if (results / path).is_file()]
     head = ["split", "model", "N = 1 minADE / minFDE", "N = 5", "N = 20", "scored agents", "steps",
             "train wall (min)", "threads", "ours / original at N = 5 (ADE, FDE)", "at N = 20"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for split, orig in SCEPT_ORIGINAL_ETH_UCY.items():
-        rows = [_calibration_row(now, split, "`scept` preset (this repo), ScePT's clique split", orig),
-                _calibration_row(before, split, "`scept` preset, agglomerated cliques (before)", orig)]
+        rows = [_calibration_row(now, split, NOW_LABEL, orig),
+                *[_calibration_row(recs, split, label, orig) for recs, label in before]]
         if rows[0] is None:
             continue
         lines.extend(r for r in rows if r is not None)

@@ -254,3 +254,34 @@ def test_ranking_loss_is_off_by_default_and_trains_prior_and_posterior_when_on()
     out["ranking"].backward()
     for net in (on.prior, on.posterior):
         assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
+
+
+@pytest.mark.parametrize("frozen", [False, True])
+def test_frozen_middle_layers_keep_their_initial_weights_and_the_rest_trains(frozen: bool) -> None:
+    """``latent.potential_frozen_middle`` and ``policy.head_frozen_middle`` (ScePT's unregistered
+    ``simplelinear`` middle layers): after optimisation steps the potentials' and action heads'
+    hidden-to-hidden layers are bit-identical to their initial weights and get no gradient, while the
+    layers around them change; switched off, the same layers train."""
+    torch.manual_seed(0)
+    m = SIMMF(tiny_config("scept", **{"latent.potential_hidden": [16, 16], "policy.mlp_hidden": [16, 8],
+                                      "latent.potential_frozen_middle": frozen,
+                                      "policy.head_frozen_middle": frozen}))
+    middle = [*m.prior.middle_layers(), *m.posterior.middle_layers(), *m.policy.head_middle_layers()]
+    assert len(middle) == 2 + 2 + 2  # node and pair tails of both potentials; one per dynamics head
+    assert all(layer.in_features == 16 for layer in middle)
+    around = [*m.prior.output_layers(), m.prior.node_s, m.policy.heads[0][0], m.policy.heads[0][-1]]
+    before = {id(p): p.detach().clone() for layer in [*middle, *around] for p in layer.parameters()}
+    opt = torch.optim.Adam([p for p in m.parameters() if p.requires_grad], lr=1e-2)
+    b = _batch(m)
+    for step in range(2):
+        opt.zero_grad()
+        m.loss(b, step=step)["total"].backward()  # type: ignore[arg-type]
+        opt.step()
+    for layer in middle:
+        for p in layer.parameters():
+            assert p.requires_grad is not frozen
+            changed = not torch.equal(p.detach(), before[id(p)])
+            assert changed is not frozen
+            if frozen:
+                assert p.grad is None
+    assert all(not torch.equal(p.detach(), before[id(p)]) for layer in around for p in layer.parameters())

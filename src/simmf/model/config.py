@@ -136,6 +136,10 @@ class LatentConfig:
     their default initial weights and biases times this factor (1: PyTorch's default). Near-uniform initial
     tables are a fixed point of ScePT's CVaR matching: once the best mode's posterior mass reaches the CVaR
     level, its weight is constant and the posterior gets no gradient from the matching term.
+
+    ``potential_frozen_middle``: the potential MLPs' hidden-to-hidden layers keep their random initial
+    weights and are never trained, as in ScePT, whose ``simplelinear`` keeps its middle layers in a plain
+    list (unregistered); with ``potential_hidden: [64, 64]`` that is the 64 -> 64 layer of each MLP.
     """
 
     num_categories: int = 4
@@ -156,6 +160,7 @@ class LatentConfig:
     kl_reduction: str = "mean"
     free_bits_nats: float = 0.0
     potential_init_scale: float = 1.0
+    potential_frozen_middle: bool = False
 
 
 def _default_limits() -> dict[str, tuple[float, float]]:
@@ -176,7 +181,9 @@ class PolicyConfig:
     current latent into agent-frame reference waypoints (m), one per policy step; the policy sees the
     offsets from its position to the previous and the next waypoint, and the loss adds the reference
     matching and tracking terms (:class:`LossConfig`). ``z_to_head``: the latent one-hot also enters the
-    action head, not only the GRU input (ScePT's action MLP takes ``z``)."""
+    action head, not only the GRU input (ScePT's action MLP takes ``z``). ``head_frozen_middle``: the action
+    head's hidden-to-hidden layers (``mlp_hidden[0] -> mlp_hidden[1]``, ...) keep their random initial weights
+    and are never trained, as ScePT's ``simplelinear`` (its 128 -> 64 layer of the action net)."""
 
     hidden: int = 64
     interaction_hidden: int = 32
@@ -184,6 +191,7 @@ class PolicyConfig:
     guide: bool = False
     guide_hidden: int = 128
     z_to_head: bool = False
+    head_frozen_middle: bool = False
     control_limits: dict[str, tuple[float, float]] = dataclasses.field(default_factory=_default_limits)
     dynamics: dict[str, str] = dataclasses.field(default_factory=_default_dynamics)
 

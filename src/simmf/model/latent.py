@@ -350,7 +350,8 @@ class FactorPotentials(nn.Module):
     """
 
     def __init__(self, node_static: int, node_dynamic: int, pair_static: int, pair_dynamic: int,
-                 num_categories: int, hidden: tuple[int, ...], init_scale: float = 1.0) -> None:
+                 num_categories: int, hidden: tuple[int, ...], init_scale: float = 1.0,
+                 frozen_middle: bool = False) -> None:
         super().__init__()
         self.k = num_categories
         k = num_categories
@@ -368,6 +369,9 @@ class FactorPotentials(nn.Module):
                     out.weight.mul_(init_scale)
                     if out.bias is not None:
                         out.bias.mul_(init_scale)
+        if frozen_middle:  # LatentConfig.potential_frozen_middle: ScePT's untrained simplelinear middle layers
+            for layer in self.middle_layers():
+                layer.requires_grad_(False)
 
     def output_layers(self) -> list[nn.Linear]:
         """The Linear layers that produce the node and pair potentials: each tail's last one (both first-layer
@@ -377,6 +381,12 @@ class FactorPotentials(nn.Module):
             found = [m for m in tail.modules() if isinstance(m, nn.Linear)]
             out.extend(found[-1:] if found else first)
         return out
+
+    def middle_layers(self) -> list[nn.Linear]:
+        """The hidden-to-hidden Linear layers of the node and pair MLPs: every tail layer but the last (the
+        first layer is the split ``node_s``/``node_d``, ``pair_s``/``pair_d``)."""
+        return [m for tail in (self.node_tail, self.pair_tail)
+                for m in [m for m in tail.modules() if isinstance(m, nn.Linear)][:-1]]
 
     def prepare(self, node_static: Tensor, pair_static: Tensor) -> tuple[Tensor, Tensor]:
         """First-layer static terms: ``[A, Ds] -> [A, H]`` and ``[E, Ps] -> [E, H]``."""

@@ -52,8 +52,8 @@ class ClosedLoopPolicy(nn.Module):
     """See module docstring."""
 
     def __init__(self, x_dim: int, pair_dim: int, num_categories: int, hidden: int, interaction_hidden: int,
-                 mlp_hidden: tuple[int, ...], num_dynamics: int, guide_hidden: int = 0, z_to_head: bool = False
-                 ) -> None:
+                 mlp_hidden: tuple[int, ...], num_dynamics: int, guide_hidden: int = 0, z_to_head: bool = False,
+                 head_frozen_middle: bool = False) -> None:
         super().__init__()
         self.hidden = hidden
         self.h0 = nn.Linear(x_dim, hidden)
@@ -68,11 +68,18 @@ class ClosedLoopPolicy(nn.Module):
         self.gru = nn.GRUCell(EGO_FEATURES + num_categories + interaction_hidden + hidden + g_dim, hidden)
         head_in = hidden + EGO_FEATURES + g_dim + (num_categories if z_to_head else 0)
         self.heads = nn.ModuleList(mlp([head_in, *mlp_hidden, 2]) for _ in range(num_dynamics))
+        if head_frozen_middle:  # PolicyConfig.head_frozen_middle: ScePT's untrained simplelinear middle layers
+            for layer in self.head_middle_layers():
+                layer.requires_grad_(False)
         self.interaction_hidden = interaction_hidden
         if self.guided:
             self.guide_h0 = nn.Linear(x_dim, guide_hidden)
             self.guide_gru = nn.GRUCell(hidden + num_categories, guide_hidden)
             self.guide_out = nn.Linear(guide_hidden, 2)
+
+    def head_middle_layers(self) -> list[nn.Linear]:
+        """The action heads' hidden-to-hidden Linear layers (all but each head's first and last)."""
+        return [m for head in self.heads for m in [m for m in head.modules() if isinstance(m, nn.Linear)][1:-1]]
 
     def guide_initial_state(self, x: Tensor) -> Tensor:
         """Static encodings ``x [A, Dx]`` -> guide state ``g_0 [A, Hg]``."""

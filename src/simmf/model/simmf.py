@@ -241,19 +241,20 @@ class SIMMF(nn.Module):
         self.pair_dim = pair_dim
         self.policy = ClosedLoopPolicy(x_dim, pair_dim, k, hp, cfg.policy.interaction_hidden, cfg.policy.mlp_hidden,
                                        num_dynamics=2, guide_hidden=cfg.policy.guide_hidden if cfg.policy.guide else 0,
-                                       z_to_head=cfg.policy.z_to_head)
+                                       z_to_head=cfg.policy.z_to_head, head_frozen_middle=cfg.policy.head_frozen_middle)
         self.fut_enc = FutureEncoder(e.future_hidden, e.position_scale_m, e.velocity_scale_mps)
         df = 2 * e.future_hidden
         # potentials: static inputs (x_i; e_ij) and dynamic ones (h_i; h_i, h_j, rel_ij; + future for q)
-        self.prior = FactorPotentials(x_dim, hp, e.edge_hidden, 2 * hp + pair_dim, k, cfg.latent.potential_hidden,
-                                      cfg.latent.potential_init_scale)
+        la = cfg.latent
+        self.prior = FactorPotentials(x_dim, hp, e.edge_hidden, 2 * hp + pair_dim, k, la.potential_hidden,
+                                      la.potential_init_scale, la.potential_frozen_middle)
         self.posterior = FactorPotentials(x_dim, hp + df, e.edge_hidden, 2 * hp + pair_dim + 2 * df, k,
-                                          cfg.latent.potential_hidden, cfg.latent.potential_init_scale)
+                                          la.potential_hidden, la.potential_init_scale, la.potential_frozen_middle)
         self.generator: torch.Generator | None = None
 
     # ------------------------------------------------------------------ bookkeeping
     def parameter_counts(self) -> dict[str, int]:
-        """Trainable parameters per top-level sub-module and in total."""
+        """Parameters per top-level sub-module and in total (frozen ones included)."""
         out = {name: sum(p.numel() for p in m.parameters()) for name, m in self.named_children()}
         out["total"] = sum(p.numel() for p in self.parameters())
         return out
