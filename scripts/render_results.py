@@ -188,20 +188,35 @@ def _compare_seeded(arms: tuple[tuple[str, list[Record]], tuple[str, list[Record
     return "\n".join(lines) + "\n\n" + "; ".join(verdicts) + "."
 
 
+def _compare_files(results: Path, a: tuple[str, str], b: tuple[str, str], split: str = "zara1") -> str:
+    """The scept preset's joint-mode records of ``split`` in two files of ``results/diagnostics``, each
+    ``(row label, file name)``, side by side with a verdict per metric (:func:`_compare_seeded`)."""
+    arms = []
+    for label, name in (a, b):
+        path = results / "diagnostics" / name
+        recs = [r for r in read_records(path) if r.method == "scept" and r.modes == "joint" and not r.curve
+                and r.split == split] if path.is_file() else []
+        if not recs:
+            return "- Not run yet."
+        arms.append((label, recs))
+    return _compare_seeded((arms[0], arms[1]))
+
+
 def eth_ucy_potential_init(results: Path) -> str:
     """The scept preset with ScePT's clique split, 250 steps on zara1, 3 seeds: default potential
     initialisation (the scept arm of ``results/diagnostics/eth_ucy_seeds.json``) against output layers x 10
     (``latent.potential_init_scale=10``, ``results/diagnostics/eth_ucy_potential_init.json``)."""
-    base = results / "diagnostics" / "eth_ucy_seeds.json"
-    scaled = results / "diagnostics" / "eth_ucy_potential_init.json"
-    if not (base.is_file() and scaled.is_file()):
-        return "- Not run yet."
-    pick = [("default initialisation", base), ("`potential_init_scale=10`", scaled)]
-    arms = tuple((label, [r for r in read_records(path) if r.method == "scept" and r.modes == "joint" and not r.curve
-                          and r.split == "zara1"]) for label, path in pick)
-    if not all(r for _, r in arms):
-        return "- Not run yet."
-    return _compare_seeded((arms[0], arms[1]))
+    return _compare_files(results, ("default initialisation", "eth_ucy_seeds.json"),
+                          ("`potential_init_scale=10`", "eth_ucy_potential_init.json"))
+
+
+def eth_ucy_frozen_middle(results: Path) -> str:
+    """The scept preset at ``potential_init_scale=10``, 250 steps on zara1, 3 seeds, with all layers trained
+    (``results/diagnostics/eth_ucy_potential_init.json``) against ScePT's untrained middle layers
+    (``latent.potential_frozen_middle``, ``policy.head_frozen_middle``;
+    ``results/diagnostics/eth_ucy_frozen_middle.json``)."""
+    return _compare_files(results, ("all layers trained", "eth_ucy_potential_init.json"),
+                          ("middle layers frozen (ScePT's)", "eth_ucy_frozen_middle.json"))
 
 
 def eth_ucy_dropout(results: Path) -> str:
@@ -479,6 +494,8 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_selection": eth_ucy_selection,
     "eth_ucy_dropout": eth_ucy_dropout,
     "eth_ucy_potential_init": eth_ucy_potential_init,
+    "eth_ucy_frozen_middle": eth_ucy_frozen_middle,
+    "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
     "eth_ucy_seeds_agglomerate": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_agglomerate.json"),
     "demo_notes": demo_notes,

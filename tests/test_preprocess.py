@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +26,8 @@ class FakeSource:
 
     name = "fake"
 
-    def __init__(self, root: Path, n: int = 5, fail_on: str | None = None) -> None:
-        self.root, self.n, self.fail_on = root, n, fail_on
+    def __init__(self, root: Path, n: int = 5, fail_on: str | None = None, delay_s: float = 0.0) -> None:
+        self.root, self.n, self.fail_on, self.delay_s = root, n, fail_on, delay_s
         self._drops = DropCounter()
         self.loaded: list[str] = []
 
@@ -41,6 +43,7 @@ class FakeSource:
     def load_scene(self, key: str) -> Scene:
         if key == self.fail_on:
             raise ValueError(f"broken scene {key}")
+        time.sleep(self.delay_s)
         self.loaded.append(key)
         self._drops.add("agent_type:static")
         i = int(key.split("/")[1])
@@ -153,3 +156,18 @@ def test_workers_with_runtime_adapter(fake: str, tmp_path: Path) -> None:
         preprocess(fake, tmp_path, tmp_path / "w_fail", workers=2, progress=False, fail_on="val/002")
     done = DatasetDir(tmp_path / "w_fail")  # what finished before the failure is kept for the resume
     assert "val-002" not in done.manifest["splits"].get("val", [])
+
+
+def test_concurrent_runs_into_one_directory_take_turns(fake: str, tmp_path: Path) -> None:
+    """Two runs into one dataset directory at once (one process per seed on a fresh cache): the second waits
+    for the first's lock on the directory, then finds every scene done, so neither deletes the other's
+    in-flight temp files; every scene is written once and none is lost."""
+    out = tmp_path / "shared"
+    with ThreadPoolExecutor(2) as ex:
+        runs = [ex.submit(preprocess, fake, tmp_path, out, progress=False, n=4, delay_s=0.05) for _ in range(2)]
+        sums = [r.result() for r in runs]
+    assert sorted(s["scenes_new"] for s in sums) == [0, 8]
+    assert sorted(s["scenes_skipped"] for s in sums) == [0, 8]
+    done = DatasetDir(out)
+    assert {sp: len(v) for sp, v in done.manifest["splits"].items()} == {"train": 4, "val": 4}
+    assert not list(out.rglob(".*.tmp"))

@@ -24,7 +24,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from simmf.scene.cache import atomic_write_bytes
+from simmf.scene.cache import atomic_write_bytes, exclusive_lock
 
 MODES: tuple[str, ...] = ("joint", "per_agent", "single")
 
@@ -109,14 +109,10 @@ def read_records(path: str | Path) -> list[Record]:
 def merge_records(path: str | Path, records: Iterable[Record]) -> list[Record]:
     """Write ``records`` into the results file at ``path`` (atomically), replacing same-key records.
     Several processes may merge into one file at once (an exclusive lock on ``<path>.lock`` orders them)."""
-    import fcntl
-
     p = Path(path)
     new = list(records)
     keys = {r.key for r in new}
-    p.parent.mkdir(parents=True, exist_ok=True)
-    with open(p.with_name(p.name + ".lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with exclusive_lock(p.with_name(p.name + ".lock")):
         kept = [r for r in read_records(p) if r.key not in keys]
         allr = kept + new
         allr.sort(key=lambda r: (r.benchmark, r.split, r.method, r.modes, r.curve, r.train_steps or 0, r.metric))

@@ -16,11 +16,13 @@ truncated file or a file of the wrong kind raises :class:`CacheError` naming the
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import tempfile
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -39,6 +41,20 @@ _SCENE_ARRAYS = ("agent_ids", "types", "states", "valid", "sizes", "is_ego", "ti
 
 class CacheError(RuntimeError):
     """A cache file is missing, truncated, of another format version, or of the wrong kind."""
+
+
+@contextlib.contextmanager
+def exclusive_lock(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold an exclusive advisory lock (``fcntl.flock``) on the file ``path`` (created, with its folder, if
+    missing) for the ``with`` block: processes taking the same lock run their blocks one at a time."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with open(p, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], write: Any) -> Path:

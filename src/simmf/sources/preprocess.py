@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from simmf.maps.cache import save_map
-from simmf.scene.cache import CacheError, atomic_write_bytes, save_scene
+from simmf.scene.cache import CacheError, atomic_write_bytes, exclusive_lock, save_scene
 from simmf.scene.types import AgentType
 from simmf.sources.base import SceneSource, SourceError
 from simmf.sources.dataset_dir import DatasetDir, DatasetWriter, safe_name
@@ -319,41 +319,44 @@ def preprocess(
         "options": _jsonable(options),
         "shard": list(shard) if shard is not None else None,
     }
-    remove_orphan_temp_files(dest)
-    writer = _Writer(dest, name, state)
-    writer.state["scan_drops"] = scan_drops
-    todo = [it for it in items if not writer.is_done(*it)]
-    skipped = len(items) - len(todo)
+    # one writer per dataset directory at a time: parallel runs (e.g. one per seed) on a fresh cache would
+    # otherwise delete each other's in-flight temp files as orphans; a later one finds the scenes done
+    with exclusive_lock(dest / ".preprocess.lock"):
+        remove_orphan_temp_files(dest)
+        writer = _Writer(dest, name, state)
+        writer.state["scan_drops"] = scan_drops
+        todo = [it for it in items if not writer.is_done(*it)]
+        skipped = len(items) - len(todo)
 
-    from tqdm import tqdm
+        from tqdm import tqdm
 
-    bar = tqdm(total=len(todo), desc=f"preprocess {name}", unit="scene", disable=not progress, dynamic_ncols=True)
-    n_new = 0
-    t_build = time.perf_counter()
-    try:
-        results: Iterator[dict[str, Any]]
-        if workers == 1 or len(todo) <= 1:
-            results = (_build_one(src, dest, sp, k, on_error) for sp, k in todo)
-            n_new = _consume(results, writer, bar)
-        else:
-            ctx = mp.get_context("spawn")
-            chunk = max(1, min(16, len(todo) // (workers * 8)))
-            with ctx.Pool(workers, initializer=_init_worker,
-                          initargs=(name, adapter_target(name), str(root), dict(adapter_options), str(dest),
-                                    on_error)) as pool:
-                n_new = _consume(pool.imap_unordered(_work, todo, chunksize=chunk), writer, bar)
-    finally:
-        bar.close()
-        writer.flush()
-    elapsed = time.perf_counter() - t_build
-    summary = _summary(writer.state, writer.manifest, writer.root, {
-        "scenes_new": n_new,
-        "scenes_skipped": skipped,
-        "seconds": round(time.perf_counter() - t_start, 3),
-        "scenes_per_s": round(n_new / elapsed, 3) if elapsed > 0 and n_new else None,
-    })
-    writer.set_summary(summary)
-    return summary
+        bar = tqdm(total=len(todo), desc=f"preprocess {name}", unit="scene", disable=not progress, dynamic_ncols=True)
+        n_new = 0
+        t_build = time.perf_counter()
+        try:
+            results: Iterator[dict[str, Any]]
+            if workers == 1 or len(todo) <= 1:
+                results = (_build_one(src, dest, sp, k, on_error) for sp, k in todo)
+                n_new = _consume(results, writer, bar)
+            else:
+                ctx = mp.get_context("spawn")
+                chunk = max(1, min(16, len(todo) // (workers * 8)))
+                with ctx.Pool(workers, initializer=_init_worker,
+                              initargs=(name, adapter_target(name), str(root), dict(adapter_options), str(dest),
+                                        on_error)) as pool:
+                    n_new = _consume(pool.imap_unordered(_work, todo, chunksize=chunk), writer, bar)
+        finally:
+            bar.close()
+            writer.flush()
+        elapsed = time.perf_counter() - t_build
+        summary = _summary(writer.state, writer.manifest, writer.root, {
+            "scenes_new": n_new,
+            "scenes_skipped": skipped,
+            "seconds": round(time.perf_counter() - t_start, 3),
+            "scenes_per_s": round(n_new / elapsed, 3) if elapsed > 0 and n_new else None,
+        })
+        writer.set_summary(summary)
+        return summary
 
 
 def _consume(results: Iterator[dict[str, Any]], writer: _Writer, bar: Any) -> int:
