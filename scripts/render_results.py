@@ -34,12 +34,12 @@ AGGLOMERATE = Path("diagnostics") / "eth_ucy_agglomerate.json"
 #: The row label of the current calibration run (``results/eth_ucy.json``).
 NOW_LABEL = "`scept` preset (this repo), ScePT's clique split"
 
-#: Earlier full-budget calibration runs of the scept preset, newest first, each (results file, row label):
-#: drawn under the current one (``results/eth_ucy.json``) in :func:`eth_ucy_calibration`; a missing file is
-#: skipped.
-CALIBRATION_BEFORE: tuple[tuple[Path, str], ...] = (
-    (Path("diagnostics") / "eth_ucy_split_init1.json",
-     "`scept` preset, ScePT's clique split, default potential initialisation (before)"),
+#: Other full-budget calibration runs of the scept preset (probes of one switch, then earlier runs, newest
+#: first), each (results file, row label): drawn under the current one (``results/eth_ucy.json``) in
+#: :func:`eth_ucy_calibration`; a missing file or split is skipped.
+CALIBRATION_OTHERS: tuple[tuple[Path, str], ...] = (
+    (Path("diagnostics") / "eth_ucy_cal_init10.json",
+     "the same with `latent.potential_init_scale=10` (probe, not the preset)"),
     (AGGLOMERATE, "`scept` preset, agglomerated cliques (before)"),
 )
 
@@ -76,7 +76,7 @@ def eth_ucy_calibration(results: Path) -> str:
     agglomerated cliques) next to the original ScePT."""
     now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
     before = [([r for r in read_records(results / path) if not r.curve], label)
-              for path, label in CALIBRATION_BEFORE if (results / path).is_file()]
+              for path, label in CALIBRATION_OTHERS if (results / path).is_file()]
     head = ["split", "model", "N = 1 minADE / minFDE", "N = 5", "N = 20", "scored agents", "steps",
             "train wall (min)", "threads", "ours / original at N = 5 (ADE, FDE)", "at N = 20"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
