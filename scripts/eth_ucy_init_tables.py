@@ -7,18 +7,22 @@ entropy per agent and latent step (nats; ln K is uniform) and the KL between pos
 latent step (nats), the quantities the KL term of the loss sums; then the loss of one training batch of
 ``--batch-samples`` samples at step 0 with its terms, weighted as the loss weights them (the KL term summed or
 averaged over cliques as ``latent.kl_reduction`` says). It says how large the KL term starts before the weight
-schedule takes over, which differs between one latent step (scept) and three (simmf).
+schedule takes over, which differs between one latent step (scept) and three (simmf). With ``--training-logs
+LABEL=metrics.csv ...`` it also copies the first ``--log-steps`` logged steps of those trainings' loss terms (the
+CSV logs of ``simmf train``: ``<run>/logs/metrics.csv``), to show how the KL per clique evolves.
 
 Usage::
 
     python scripts/eth_ucy_init_tables.py --data runs/cal/eth_ucy/cache/zara1 \\
         [--variants scept,simmf] [--scales 1,10] [--samples 12] [--split train] \\
+        [--training-logs scept=<run>/logs/metrics.csv simmf=...] [--log-steps 120] \\
         [--out results/diagnostics/eth_ucy_init_tables.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import datetime
 import json
 from pathlib import Path
@@ -75,6 +79,20 @@ def init_tables(data: Path, variant: str, scale: float, split: str, samples: int
             "first_loss": loss}
 
 
+#: the loss terms copied from a training log (columns ``train/<name>`` of Lightning's CSV logger)
+LOG_TERMS = ("loss", "matching", "kl", "kl_weight", "tracking", "min_ade")
+
+
+def training_log(path: Path, max_step: int) -> list[dict[str, float]]:
+    """The logged training rows of ``path`` up to ``max_step``: step and :data:`LOG_TERMS`."""
+    rows = []
+    with path.open() as f:
+        for r in csv.DictReader(f):
+            if r.get("train/loss") and int(r["step"]) <= max_step:
+                rows.append({"step": int(r["step"]), **{t: float(r[f"train/{t}"]) for t in LOG_TERMS}})
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, required=True, help="preprocessed ETH/UCY dataset directory (one split)")
@@ -84,11 +102,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples", type=int, default=12)
     ap.add_argument("--batch-samples", type=int, default=8, help="samples in the first-loss batch")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--training-logs", nargs="*", default=[], metavar="LABEL=CSV",
+                    help="training CSV logs to copy the first steps of")
+    ap.add_argument("--log-steps", type=int, default=120)
     ap.add_argument("--out", type=Path, default=Path("results/diagnostics/eth_ucy_init_tables.json"))
     a = ap.parse_args(argv)
     if not (a.data / "manifest.json").is_file():
         ap.error(f"--data {a.data}: no manifest.json; pass a directory written by `simmf preprocess` or "
                  f"`simmf benchmark eth-ucy` (<out>/eth_ucy/cache/<split>)")
+    logs = {}
+    for item in a.training_logs:
+        label, sep, path = item.partition("=")
+        if not sep or not Path(path).is_file():
+            ap.error(f"--training-logs {item!r}: expected LABEL=PATH of an existing metrics.csv")
+        logs[label] = training_log(Path(path), a.log_steps)
     rows = []
     for v in a.variants.split(","):
         for s in (float(x) for x in a.scales.split(",")):
@@ -102,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     out = {"schema": "simmf.eth_ucy_init_tables/1", "date": datetime.date.today().isoformat(),
            "split": a.split, "seed": a.seed, "command": "python scripts/eth_ucy_init_tables.py --data <cache> "
            f"--variants {a.variants} --scales {a.scales} --samples {a.samples} --batch-samples {a.batch_samples} "
-           f"--split {a.split}", "rows": rows}
+           f"--split {a.split}" + (f" --training-logs {' '.join(f'{k}=<run>' for k in logs)} --log-steps {a.log_steps}"
+                                  if logs else ""), "rows": rows, "training_logs": logs}
     a.out.parent.mkdir(parents=True, exist_ok=True)
     data = (json.dumps(out, indent=1) + "\n").encode()
     atomic_write_bytes(a.out, lambda f: f.write(data))
