@@ -422,8 +422,8 @@ def demo_notes(results: Path) -> str:
     return "\n".join(lines)
 
 
-#: the real-data ablation benchmarks: results file -> (last horizon of their FDE@T, the variants in table order)
-DATASET_TABLES: dict[str, str] = {"interaction": "3s", "nuscenes_mini": "4s"}
+#: the ablation benchmarks (real data, and the synthetic world): results file -> the last horizon of their FDE@T
+DATASET_TABLES: dict[str, str] = {"interaction": "3s", "nuscenes_mini": "4s", "ablation_synthetic": "4s"}
 _VARIANT_ORDER = ("simmf", "scept", "wo_S", "wo_A", "wo_T", "wo_B", "wo_O", "wo_D", "cv", "ctrv",
                   "constant_velocity")
 
@@ -486,6 +486,8 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "interaction_notes": lambda r: dataset_notes(r, "interaction"),
     "nuscenes_mini": lambda r: dataset_table(r, "nuscenes_mini"),
     "nuscenes_mini_notes": lambda r: dataset_notes(r, "nuscenes_mini"),
+    "ablation_synthetic": lambda r: dataset_table(r, "ablation_synthetic"),
+    "ablation_synthetic_notes": lambda r: dataset_notes(r, "ablation_synthetic"),
     "eth_ucy_calibration_notes": eth_ucy_calibration_notes,
     "eth_ucy_same_steps": eth_ucy_same_steps,
     "eth_ucy_clique_counts": eth_ucy_clique_counts,
