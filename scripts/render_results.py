@@ -241,9 +241,11 @@ def eth_ucy_seeds(results: Path, name: str = "eth_ucy_seeds.json") -> str:
     arms = tuple((f"`{m}`", [r for r in recs if r.method == m]) for m in ("simmf", "scept"))
     if not all(r for _, r in arms):
         return "- Not run yet."
-    cost = "; ".join(f"{label} {one.train_steps} steps, {one.train_wall_s:,.0f} s per seed on average "
-                     f"({one.threads} thread)" for label, recs in arms
-                     if (one := _one(recs, metric="min_fde_20")) is not None and one.train_wall_s is not None)
+    splits = sorted({r.split for r in recs}, key=lambda sp: (sp != "zara1", sp))
+    cost = "; ".join(f"{split} {label} {one.train_steps} steps, {one.train_wall_s:,.0f} s per seed on average "
+                     f"({one.threads} thread)" for split in splits for label, arm in arms
+                     if (one := _one(arm, split=split, metric="min_fde_20")) is not None
+                     and one.train_wall_s is not None)
     return _compare_seeded((arms[0], arms[1])) + f"\n\nTraining: {cost}."
 
 
