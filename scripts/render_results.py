@@ -188,13 +188,14 @@ def _compare_seeded(arms: tuple[tuple[str, list[Record]], tuple[str, list[Record
     return "\n".join(lines) + "\n\n" + "; ".join(verdicts) + "."
 
 
-def _compare_files(results: Path, a: tuple[str, str], b: tuple[str, str], split: str = "zara1") -> str:
-    """The scept preset's joint-mode records of ``split`` in two files of ``results/diagnostics``, each
+def _compare_files(results: Path, a: tuple[str, str], b: tuple[str, str], split: str = "zara1",
+                   method: str = "scept") -> str:
+    """The ``method`` preset's joint-mode records of ``split`` in two files of ``results/diagnostics``, each
     ``(row label, file name)``, side by side with a verdict per metric (:func:`_compare_seeded`)."""
     arms = []
     for label, name in (a, b):
         path = results / "diagnostics" / name
-        recs = [r for r in read_records(path) if r.method == "scept" and r.modes == "joint" and not r.curve
+        recs = [r for r in read_records(path) if r.method == method and r.modes == "joint" and not r.curve
                 and r.split == split] if path.is_file() else []
         if not recs:
             return "- Not run yet."
@@ -217,6 +218,14 @@ def eth_ucy_frozen_middle(results: Path) -> str:
     ``results/diagnostics/eth_ucy_frozen_middle.json``)."""
     return _compare_files(results, ("all layers trained", "eth_ucy_potential_init.json"),
                           ("middle layers frozen (ScePT's)", "eth_ucy_frozen_middle.json"))
+
+
+def eth_ucy_simmf_kl_weight(results: Path) -> str:
+    """simmf at ``potential_init_scale=10``, 250 steps on zara1, 3 seeds, with the preset's KL weight schedule
+    (0 -> 100; the simmf arm of ``results/diagnostics/eth_ucy_seeds_init10.json``) against the schedule's end
+    divided by its 3 latent steps (``loss.kl.end=33.333``; ``results/diagnostics/eth_ucy_simmf_kl33.json``)."""
+    return _compare_files(results, ("KL weight 0 → 100", "eth_ucy_seeds_init10.json"),
+                          ("KL weight 0 → 33.3", "eth_ucy_simmf_kl33.json"), method="simmf")
 
 
 def eth_ucy_dropout(results: Path) -> str:
@@ -499,6 +508,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_dropout": eth_ucy_dropout,
     "eth_ucy_potential_init": eth_ucy_potential_init,
     "eth_ucy_frozen_middle": eth_ucy_frozen_middle,
+    "eth_ucy_simmf_kl_weight": eth_ucy_simmf_kl_weight,
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
     "eth_ucy_seeds_agglomerate": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_agglomerate.json"),
