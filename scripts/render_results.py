@@ -75,14 +75,14 @@ def eth_ucy_calibration(results: Path) -> str:
     """The scept preset (ours, joint modes, end of the step budget; with ScePT's clique split and, before, with
     agglomerated cliques) next to the original ScePT."""
     now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
-    before = [([r for r in read_records(results / path) if not r.curve], label)
+    others = [([r for r in read_records(results / path) if not r.curve], label)
               for path, label in CALIBRATION_OTHERS if (results / path).is_file()]
     head = ["split", "model", "N = 1 minADE / minFDE", "N = 5", "N = 20", "scored agents", "steps",
             "train wall (min)", "threads", "ours / original at N = 5 (ADE, FDE)", "at N = 20"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for split, orig in SCEPT_ORIGINAL_ETH_UCY.items():
         rows = [_calibration_row(now, split, NOW_LABEL, orig),
-                *[_calibration_row(recs, split, label, orig) for recs, label in before]]
+                *[_calibration_row(recs, split, label, orig) for recs, label in others]]
         if rows[0] is None:
             continue
         lines.extend(r for r in rows if r is not None)
