@@ -209,6 +209,28 @@ def test_free_bits_floor_the_kl_term_only() -> None:
     assert float(o2["total"]) > float(o1["total"])  # 5 nats per latent step is far above the KL here
 
 
+def test_kl_step_mean_divides_the_kl_term_by_the_number_of_latent_steps() -> None:
+    torch.manual_seed(0)
+    base = SIMMF(tiny_config("simmf")).train()
+    s_lat = base.config.num_latent_steps
+    assert s_lat > 1  # the tiny simmf has several latent steps, else sum == mean trivially
+    mean = SIMMF(tiny_config("simmf", **{"latent.kl_step_reduction": "mean"})).train()
+    mean.load_state_dict(base.state_dict())
+    b = _batch(base)
+    torch.manual_seed(3)
+    o1 = base.loss(b, step=10_000)  # type: ignore[arg-type]
+    torch.manual_seed(3)
+    o2 = mean.loss(b, step=10_000)  # type: ignore[arg-type]
+    torch.testing.assert_close(o1["kl"], o2["kl"])  # the reported KL stays the per-clique sum
+    assert float(o1["kl"]) > 0
+    assert base.config.latent.free_bits_nats == 0  # the KL term is then the raw KL, reduced over cliques
+    kl_term = o1["kl"] * (b.num_cliques if base.config.latent.kl_reduction == "sum" else 1)
+    expected = o1["total"] - o1["kl_weight"] * kl_term * (1.0 - 1.0 / s_lat)
+    torch.testing.assert_close(o2["total"], expected, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="latent.kl_step_reduction"):
+        tiny_config("simmf", **{"latent.kl_step_reduction": "max"})
+
+
 @pytest.mark.parametrize("preset", ["simmf", "scept"])
 def test_rollout_of_the_decoded_latents_reproduces_the_beam_decode(preset: str) -> None:
     torch.manual_seed(0)

@@ -129,8 +129,10 @@ class LatentConfig:
 
     KL term: ``kl_direction`` ``"q_p"`` is ``KL(q || p)`` (the usual ELBO), ``"p_q"`` ScePT's
     ``KL(p || q)``; ``kl_reduction`` ``"mean"`` over cliques or ScePT's ``"sum"`` over the cliques of a
-    batch; ``free_bits_nats``: each latent step's KL below this many nats costs nothing (the term is
-    ``max(KL, free_bits)``), which keeps the posterior from collapsing onto the prior.
+    batch; ``kl_step_reduction`` ``"sum"`` adds the KL of each latent step, ``"mean"`` averages it over the
+    ``num_latent_steps`` steps, so that one weight schedule (tuned for ScePT's single latent) costs a clique the
+    same whatever the number of latent steps; ``free_bits_nats``: each latent step's KL below this many nats
+    costs nothing (the term is ``max(KL, free_bits)``), which keeps the posterior from collapsing onto the prior.
 
     ``potential_init_scale``: the output layers of the prior's and posterior's potential MLPs start with
     their default initial weights and biases times this factor (1: PyTorch's default). Near-uniform initial
@@ -158,6 +160,7 @@ class LatentConfig:
     train_rank: str = "posterior"
     kl_direction: str = "q_p"
     kl_reduction: str = "mean"
+    kl_step_reduction: str = "sum"
     free_bits_nats: float = 0.0
     potential_init_scale: float = 1.0
     potential_frozen_middle: bool = False
@@ -399,6 +402,8 @@ def validate(cfg: ModelConfig) -> None:
              f"must be 'q_p' or 'p_q', got {la.kl_direction!r}")
     _require(la.kl_reduction in ("mean", "sum"), "latent.kl_reduction",
              f"must be 'mean' or 'sum', got {la.kl_reduction!r}")
+    _require(la.kl_step_reduction in ("mean", "sum"), "latent.kl_step_reduction",
+             f"must be 'mean' or 'sum', got {la.kl_step_reduction!r}")
     _require(la.free_bits_nats >= 0, "latent.free_bits_nats", "must be >= 0 nats")
     _require(la.potential_init_scale > 0, "latent.potential_init_scale", "must be > 0")
     p = cfg.policy

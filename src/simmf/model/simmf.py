@@ -751,7 +751,10 @@ class SIMMF(nn.Module):
             hl = L.heading_loss(dec.traj[..., 2], fut[..., 2], fmask) * uni[:, None]
             heading = (w * ade.new_zeros((c, b)).index_add(0, dec.clique_of, hl)).sum() / n_fut
         kl = dec.kl.mean()
-        kl_term = dec.kl_loss.sum() if cfg.latent.kl_reduction == "sum" else dec.kl_loss.mean()
+        kl_clique = dec.kl_loss  # [C] nats, summed over the latent steps
+        if cfg.latent.kl_step_reduction == "mean":
+            kl_clique = kl_clique / cfg.num_latent_steps
+        kl_term = kl_clique.sum() if cfg.latent.kl_reduction == "sum" else kl_clique.mean()
         collision = ade.new_zeros(())
         upair = dec.pair_dst < dec.pair_src
         if upair.any():
