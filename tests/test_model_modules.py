@@ -10,6 +10,7 @@ from torch import nn
 from simmf.model.attention import GlobalAttention, relative_features, segment_softmax
 from simmf.model.encoders import EdgeHistoryEncoder, last_output, left_align
 from simmf.model.losses import displacement_loss, heading_loss, signed_distance
+from simmf.model.policy import EGO_FEATURES, GUIDE_FEATURES, ClosedLoopPolicy, gru_cell_update
 from simmf.scene.frames import world_to_agent
 from test_model_builders import V  # noqa: F401  (sets single-threaded torch for the model tests)
 
@@ -98,3 +99,56 @@ def test_loss_terms_known_values() -> None:
     sd_line = signed_distance(p0, z, size, torch.tensor([5.0, 0.0]), z, size)
     assert 0.0 < float(sd_line) <= 1.0 + 1e-4  # disc cover is conservative (under-estimates the gap)
     assert float(signed_distance(p0, z, size, torch.tensor([1.0, 0.5]), z, size)) < 0
+
+
+def test_gru_cell_update_from_precomputed_gates_is_nn_grucell() -> None:
+    torch.manual_seed(0)
+    cell = nn.GRUCell(11, 7)
+    x, h = torch.randn(5, 11), torch.randn(5, 7)
+    gates = torch.nn.functional.linear(x, cell.weight_ih, cell.bias_ih)
+    torch.testing.assert_close(gru_cell_update(cell, gates, h), cell(x, h))
+
+
+def test_policy_step_with_segment_gates_equals_the_plain_grucell_and_per_row_heads() -> None:
+    """The fast policy step (fixed inputs' gates computed once per segment, each dynamics head on its own rows)
+    against the reference: nn.GRUCell on the concatenated input, every head on every row, kept by dynamics id.
+    Values and gradients agree; a head no row uses gets a zero gradient."""
+    torch.manual_seed(0)
+    k, hid, di, a, b, xd, pd = 4, 16, 8, 3, 2, 10, 9
+    pol = ClosedLoopPolicy(xd, pd, k, hid, di, (12,), num_dynamics=2, guide_hidden=6, z_to_head=True)
+    rows = a * b
+    h, ego = torch.randn(rows, hid), torch.randn(rows, EGO_FEATURES)
+    z = torch.nn.functional.one_hot(torch.randint(0, k, (rows,)), k).float()
+    ctx = torch.randn(a, hid)
+    agent = torch.arange(a)[:, None].expand(-1, b).reshape(rows)
+    pf, dst = torch.randn(7, pd), torch.tensor([0, 0, 1, 3, 4, 4, 5])
+    guide = torch.randn(rows, GUIDE_FEATURES)
+
+    def reference(dyn: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        inter = pol.interaction(h, pf, dst)
+        h2 = pol.gru(torch.cat([ego, z, inter, ctx[agent], guide], -1), h)
+        inp = torch.cat([h2, ego, guide, z], -1)
+        raw = pol.heads[0](inp)
+        raw = torch.where((dyn == 1)[:, None], pol.heads[1](inp), raw)
+        return raw, h2
+
+    for dyn in (torch.tensor([0, 1, 1, 0, 1, 0]), torch.zeros(rows, dtype=torch.long)):
+        grads = []
+        for fast in (True, False):
+            pol.zero_grad(set_to_none=True)
+            if fast:
+                raw, h2 = pol(h, ego, z, pol.static_input_gates(z, ctx, agent), pf, dst, dyn, guide)
+            else:
+                raw, h2 = reference(dyn)
+            (raw.square().sum() + h2.sum()).backward()
+            grads.append({n: p.grad.clone() for n, p in pol.named_parameters() if p.grad is not None})
+            out = (raw.detach(), h2.detach())
+            if fast:
+                fast_out = out
+        torch.testing.assert_close(fast_out[0], out[0], atol=1e-6, rtol=1e-5)
+        torch.testing.assert_close(fast_out[1], out[1], atol=1e-6, rtol=1e-5)
+        assert grads[0].keys() == grads[1].keys()
+        for n in grads[1]:
+            torch.testing.assert_close(grads[0][n], grads[1][n], atol=1e-5, rtol=1e-4)
+        if not bool((dyn == 1).any()):
+            assert all(float(grads[0][n].abs().max()) == 0.0 for n in grads[0] if n.startswith("heads.1."))

@@ -140,8 +140,8 @@ def test_shared_guide_rows_equal_the_guide_run_on_every_hypothesis(preset: str) 
         want = []
         for step in range(t_len):
             zoh = torch.nn.functional.one_hot(own[:, :, step // seg_len].reshape(-1), k).to(c.dtype)
-            wp, g = m.policy.guide_step(g, zoh, c, m.pos_scale)
-            want.append(wp.reshape(at, nb, 2))
+            g = m.policy.guide_gru(torch.cat([c, zoh], -1), g)  # the reference: nn.GRUCell on [ctx, one-hot z]
+            want.append((m.policy.guide_out(g) * m.pos_scale).reshape(at, nb, 2))
     assert dec.ref is not None
     torch.testing.assert_close(dec.ref, torch.stack(want, 2), atol=1e-5, rtol=1e-5)
     distinct = {(a, int(own[a, j, 0])) for a in range(at) for j in range(nb)}

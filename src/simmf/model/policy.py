@@ -29,6 +29,7 @@ Parameters (defaults ``x = 196, H = 64, Di = 32, K = 4``, hidden ``(64,)``): 72,
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from simmf.model.attention import segment_softmax
@@ -37,6 +38,17 @@ from simmf.model.latent import mlp
 EGO_FEATURES = 7
 #: Guide features of a row: offsets (m / pos_scale) to the previous and the next reference waypoint.
 GUIDE_FEATURES = 4
+
+
+def gru_cell_update(cell: nn.GRUCell, gates_in: Tensor, h: Tensor) -> Tensor:
+    """``cell``'s update ``h' [R, Hc]`` from precomputed input gates ``gates_in = W_ih x + b_ih [R, 3 Hc]`` (gates in
+    PyTorch's order: reset, update, new) and the state ``h [R, Hc]``: the same function as ``cell(x, h)``, for
+    inputs whose gates are (partly) computed once and reused over several steps."""
+    i_r, i_u, i_n = gates_in.chunk(3, -1)
+    h_r, h_u, h_n = F.linear(h, cell.weight_hh, cell.bias_hh).chunk(3, -1)
+    reset, update = torch.sigmoid(i_r + h_r), torch.sigmoid(i_u + h_u)
+    new = torch.tanh(i_n + reset * h_n)
+    return new + update * (h - new)  # (1 - update) * new + update * h
 
 
 def ego_features(state: Tensor, speed: Tensor, pos_scale: float, vel_scale: float) -> Tensor:
@@ -85,11 +97,30 @@ class ClosedLoopPolicy(nn.Module):
         """Static encodings ``x [A, Dx]`` -> guide state ``g_0 [A, Hg]``."""
         return torch.tanh(self.guide_h0(x))
 
-    def guide_step(self, g: Tensor, z_onehot: Tensor, ctx: Tensor, pos_scale: float) -> tuple[Tensor, Tensor]:
-        """One guide step: ``g [R, Hg]``, ``z_onehot [R, K]``, ``ctx [R, H]`` -> (waypoint ``[R, 2]`` in m,
-        agent frame at ``t``; ``g' [R, Hg]``)."""
-        g = self.guide_gru(torch.cat([ctx, z_onehot], -1), g)
+    def guide_input_gates(self, ctx: Tensor, agent: Tensor, z: Tensor) -> Tensor:
+        """The guide GRU's input gates ``W_ih [ctx, one-hot z] + b_ih`` ``[U, 3 Hg]`` of rows (agent ``agent [U]``,
+        category ``z [U]``) from the static context ``ctx [A, H]``. The guide's input is constant over a latent
+        segment, so this is computed once per segment, its ``ctx`` part once per agent and its ``z`` part as a
+        column lookup, instead of a ``[U, H + K] x [H + K, 3 Hg]`` product at every step."""
+        h = ctx.shape[-1]
+        w_ih = self.guide_gru.weight_ih  # [3 Hg, H + K], gates in PyTorch's order (reset, update, new)
+        per_agent = F.linear(ctx, w_ih[:, :h], self.guide_gru.bias_ih)  # [A, 3 Hg]
+        return per_agent[agent] + w_ih[:, h:].t()[z]
+
+    def guide_step(self, g: Tensor, gates_in: Tensor, pos_scale: float) -> tuple[Tensor, Tensor]:
+        """One guide step from precomputed input gates: ``g [R, Hg]``, ``gates_in [R, 3 Hg]``
+        (:meth:`guide_input_gates`) -> (waypoint ``[R, 2]`` in m, agent frame at ``t``; ``g' [R, Hg]``)."""
+        g = gru_cell_update(self.guide_gru, gates_in, g)
         return self.guide_out(g) * pos_scale, g
+
+    def static_input_gates(self, z_onehot: Tensor, ctx: Tensor, agent_of_row: Tensor) -> Tensor:
+        """The policy GRU's input gates of the inputs that stay fixed over a latent segment, ``[R, 3 H]``: the
+        latent ``z_onehot [R, K]`` and the static context ``ctx [A, H]`` of each row's agent ``agent_of_row [R]``
+        (plus ``b_ih``). :meth:`forward` adds the gates of the per-step inputs."""
+        w = self.gru.weight_ih  # [3 H, Dg]; columns: ego, z, interaction, ctx, guide offsets (forward's order)
+        k, c0 = z_onehot.shape[-1], EGO_FEATURES + z_onehot.shape[-1] + self.interaction_hidden
+        per_agent = F.linear(ctx, w[:, c0:c0 + self.hidden], self.gru.bias_ih)  # [A, 3 H]
+        return per_agent[agent_of_row] + F.linear(z_onehot, w[:, EGO_FEATURES:EGO_FEATURES + k])
 
     def initial_state(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """Static encodings ``x [A, Dx]`` -> (``h_0 [A, H]``, ``ctx [A, H]``)."""
@@ -105,20 +136,31 @@ class ClosedLoopPolicy(nn.Module):
         w = segment_softmax(s, dst, h.shape[0])
         return out.index_add(0, dst, w[:, None] * phi)
 
-    def forward(self, h: Tensor, ego: Tensor, z_onehot: Tensor, ctx: Tensor, pair_feats: Tensor, pair_dst: Tensor,
-                dyn: Tensor, guide_feats: Tensor | None = None) -> tuple[Tensor, Tensor]:
-        """One step: rows' GRU state ``h [R, H]``, ``ego [R, 7]``, ``z_onehot [R, K]``, ``ctx [R, H]``, pair
-        features ``[Pr, Dp]`` of rows ``pair_dst [Pr]``, dynamics id ``dyn [R]``, guide offsets
-        ``guide_feats [R, 4]`` (required when guided) -> (raw controls ``[R, 2]``, ``h' [R, H]``)."""
+    def forward(self, h: Tensor, ego: Tensor, z_onehot: Tensor, static_gates: Tensor, pair_feats: Tensor,
+                pair_dst: Tensor, dyn: Tensor, guide_feats: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """One step: rows' GRU state ``h [R, H]``, ``ego [R, 7]``, ``z_onehot [R, K]``, the gates of the segment's
+        fixed inputs ``static_gates [R, 3 H]`` (:meth:`static_input_gates`), pair features ``[Pr, Dp]`` of rows
+        ``pair_dst [Pr]``, dynamics id ``dyn [R]``, guide offsets ``guide_feats [R, 4]`` (required when guided)
+        -> (raw controls ``[R, 2]``, ``h' [R, H]``). The GRU input is ``[ego, z, interaction, ctx, guide]``."""
         inter = self.interaction(h, pair_feats, pair_dst)
         extra = []
         if self.guided:
             if guide_feats is None:
                 raise ValueError("ClosedLoopPolicy: guide_feats are required when the guide is on")
             extra = [guide_feats]
-        h = self.gru(torch.cat([ego, z_onehot, inter, ctx, *extra], -1), h)
+        w = self.gru.weight_ih
+        c_inter = EGO_FEATURES + z_onehot.shape[-1]
+        c_guide = c_inter + self.interaction_hidden + self.hidden
+        w_step = torch.cat([w[:, :EGO_FEATURES], w[:, c_inter:c_inter + self.interaction_hidden], w[:, c_guide:]], 1)
+        h = gru_cell_update(self.gru, static_gates + F.linear(torch.cat([ego, inter, *extra], -1), w_step), h)
         inp = torch.cat([h, ego, *extra, *([z_onehot] if self.z_to_head else [])], -1)
-        raw = self.heads[0](inp)
-        for d in range(1, len(self.heads)):  # every head on every row, kept where the dynamics match
-            raw = torch.where((dyn == d)[:, None], self.heads[d](inp), raw)
+        if len(self.heads) == 1:
+            return self.heads[0](inp), h
+        raw = inp.new_zeros((inp.shape[0], 2))
+        for d, head in enumerate(self.heads):  # each dynamics' head on its own rows only
+            idx = (dyn == d).nonzero().squeeze(-1)
+            if idx.numel():
+                raw = raw.index_copy(0, idx, head(inp[idx]))
+            else:  # unused here: a zero gradient (not None), so the optimiser treats every head alike
+                raw = raw + 0.0 * head(inp[:1]).sum()
         return raw, h

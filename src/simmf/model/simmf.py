@@ -551,8 +551,9 @@ class SIMMF(nn.Module):
         rows = at * b
         dyn_r = dyn_t[:, None].expand(-1, b).reshape(rows)
         lim_r = lim_t[:, None].expand(-1, b, -1).reshape(rows, 2)
-        ctx_r = ctx[:, None].expand(-1, b, -1).reshape(rows, -1)
         z_r = seg.zoh.reshape(rows, k)
+        agent_r = torch.arange(at, device=ctx.device)[:, None].expand(-1, b).reshape(rows)
+        static_gates = self.policy.static_input_gates(z_r, ctx, agent_r)  # [R, 3 H], fixed over the segment
         ec = pd.numel()
         pair_dst_rows = (pd[:, None] * b + torch.arange(b, device=pd.device)[None, :]).reshape(-1)
         states: list[Tensor] = []
@@ -571,7 +572,8 @@ class SIMMF(nn.Module):
                                         -1) / self.pos_scale
                 seg.prev_wp = wp
                 waypoints.append(wp)
-            raw, h_r = self.policy(seg.h.reshape(rows, -1), ego, z_r, ctx_r, pf, pair_dst_rows, dyn_r, guide_feats)
+            raw, h_r = self.policy(seg.h.reshape(rows, -1), ego, z_r, static_gates, pf, pair_dst_rows, dyn_r,
+                                   guide_feats)
             u = dyn.bound_controls(raw, lim_r)
             st_r, sp_r = dyn.step(st_r, sp_r, u, dyn_r, dt)
             seg.state, seg.speed, seg.h = st_r.reshape(at, b, 5), sp_r.reshape(at, b), h_r.reshape(at, b, -1)
@@ -594,10 +596,10 @@ class SIMMF(nn.Module):
         pairs, row_of = torch.unique((guide.row_of * k + z_a).reshape(-1), return_inverse=True)  # [U'], [A_t * B]
         parent, z_u = pairs // k, pairs % k
         agent = guide.agent[parent]
-        g, c, zoh = guide.g[parent], ctx[agent], F.one_hot(z_u, k).to(ctx.dtype)
+        g, gates_in = guide.g[parent], self.policy.guide_input_gates(ctx, agent, z_u)  # [U', Hg], [U', 3 Hg]
         out = []
         for _ in range(num_steps):
-            wp, g = self.policy.guide_step(g, zoh, c, self.pos_scale)
+            wp, g = self.policy.guide_step(g, gates_in, self.pos_scale)
             out.append(wp)
         row_of = row_of.reshape(z_a.shape)
         waypoints = torch.stack(out, 1) if out else ctx.new_zeros((pairs.numel(), 0, 2))  # [U', L, 2]
