@@ -188,15 +188,15 @@ def _compare_seeded(arms: tuple[tuple[str, list[Record]], tuple[str, list[Record
     return "\n".join(lines) + "\n\n" + "; ".join(verdicts) + "."
 
 
-def _compare_files(results: Path, a: tuple[str, str], b: tuple[str, str], split: str = "zara1",
+def _compare_files(results: Path, a: tuple[str, str], b: tuple[str, str], splits: tuple[str, ...] = ("zara1",),
                    method: str = "scept") -> str:
-    """The ``method`` preset's joint-mode records of ``split`` in two files of ``results/diagnostics``, each
+    """The ``method`` preset's joint-mode records of ``splits`` in two files of ``results/diagnostics``, each
     ``(row label, file name)``, side by side with a verdict per metric (:func:`_compare_seeded`)."""
     arms = []
     for label, name in (a, b):
         path = results / "diagnostics" / name
         recs = [r for r in read_records(path) if r.method == method and r.modes == "joint" and not r.curve
-                and r.split == split] if path.is_file() else []
+                and r.split in splits] if path.is_file() else []
         if not recs:
             return "- Not run yet."
         arms.append((label, recs))
@@ -226,6 +226,15 @@ def eth_ucy_simmf_kl_weight(results: Path) -> str:
     divided by its 3 latent steps (``loss.kl.end=33.333``; ``results/diagnostics/eth_ucy_simmf_kl33.json``)."""
     return _compare_files(results, ("KL weight 0 → 100", "eth_ucy_seeds_init10.json"),
                           ("KL weight 0 → 33.3", "eth_ucy_simmf_kl33.json"), method="simmf")
+
+
+def eth_ucy_simmf_kl_step_mean(results: Path) -> str:
+    """simmf at the preset's initialisation, 250 steps on zara1 and eth, 3 seeds, with the KL of its 3 latent
+    steps summed (the simmf arm of ``results/diagnostics/eth_ucy_seeds.json``) against averaged
+    (``latent.kl_step_reduction=mean``; ``results/diagnostics/eth_ucy_simmf_klmean.json``)."""
+    return _compare_files(results, ("KL summed over latent steps", "eth_ucy_seeds.json"),
+                          ("KL averaged over latent steps", "eth_ucy_simmf_klmean.json"), splits=("zara1", "eth"),
+                          method="simmf")
 
 
 def eth_ucy_dropout(results: Path) -> str:
@@ -509,6 +518,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_potential_init": eth_ucy_potential_init,
     "eth_ucy_frozen_middle": eth_ucy_frozen_middle,
     "eth_ucy_simmf_kl_weight": eth_ucy_simmf_kl_weight,
+    "eth_ucy_simmf_kl_step_mean": eth_ucy_simmf_kl_step_mean,
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
     "eth_ucy_seeds_agglomerate": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_agglomerate.json"),
