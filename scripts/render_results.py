@@ -237,6 +237,50 @@ def eth_ucy_simmf_kl_step_mean(results: Path) -> str:
                           method="simmf")
 
 
+SIMMF_FULL = Path("diagnostics") / "eth_ucy_simmf_full.json"
+
+
+def eth_ucy_simmf_full(results: Path) -> str:
+    """simmf trained with the calibration's full budget (the ``eth_ucy`` train preset, one seed per split;
+    ``results/diagnostics/eth_ucy_simmf_full.json``) next to our scept preset's calibration run
+    (``results/eth_ucy.json``) and the original ScePT; then both learning curves at the steps both kept."""
+    path = results / SIMMF_FULL
+    recs = read_records(path) if path.is_file() else []
+    if not [r for r in recs if r.method == "simmf"]:
+        return "- Not run yet."
+    scept = read_records(results / "eth_ucy.json")
+    head = ["split", "model", "modes", "steps", "N = 1 minADE / minFDE", "N = 5", "N = 20", "train wall (min)",
+            "threads"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    curve = ["| split | step | `simmf` N = 20 minADE / minFDE | `scept` N = 20 |", "|---|---|---|---|"]
+    for split, orig in SCEPT_ORIGINAL_ETH_UCY.items():
+        arms = [("`simmf`", [r for r in recs if not r.curve and r.method == "simmf"]),
+                ("`scept` preset (calibration run)", [r for r in scept if not r.curve and r.method == "scept"])]
+        for label, arm in arms:
+            for modes in ("joint", "per_agent"):
+                where: dict[str, object] = {"split": split, "modes": modes}
+                r20 = _one(arm, metric="min_fde_20", **where)
+                if r20 is None:
+                    continue
+                wall = f"{r20.train_wall_s / 60:.0f}" if r20.train_wall_s else "–"
+                lines.append("| " + " | ".join([split, label, modes.replace("_", "-"), str(r20.train_steps),
+                                                *[_pair(arm, n, where) for n in (1, 5, 20)], wall,
+                                                str(r20.threads or "–")]) + " |")
+        lines.append("| " + " | ".join([split, "original ScePT", "joint", "1274",
+                                        *[f"{orig[n][0]:.3f} / {orig[n][1]:.3f}" for n in (1, 5, 20)], "39",
+                                        "~1.6 cores"]) + " |")
+        steps = sorted({int(r.train_steps) for r in recs if r.split == split and r.method == "simmf"
+                        and r.modes == "joint" and r.train_steps})
+        for st in steps:
+            where = {"split": split, "modes": "joint", "train_steps": st}
+            a = [r for r in recs if r.method == "simmf"]
+            b = [r for r in scept if r.method == "scept"]
+            if _one(b, metric="min_fde_20", **where) is None:
+                continue
+            curve.append(f"| {split} | {st} | {_pair(a, 20, where)} | {_pair(b, 20, where)} |")
+    return "\n".join(lines) + ("\n\n" + "\n".join(curve) if len(curve) > 2 else "")
+
+
 def eth_ucy_dropout(results: Path) -> str:
     """The scept preset with the ranking loss, 200 steps on zara1, 3 seeds, with its encoding dropout (0.25,
     ScePT's) and without (``results/diagnostics/eth_ucy_scept_dropout_{0.25,0}.json``)."""
@@ -519,6 +563,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_frozen_middle": eth_ucy_frozen_middle,
     "eth_ucy_simmf_kl_weight": eth_ucy_simmf_kl_weight,
     "eth_ucy_simmf_kl_step_mean": eth_ucy_simmf_kl_step_mean,
+    "eth_ucy_simmf_full": eth_ucy_simmf_full,
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
     "eth_ucy_seeds_agglomerate": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_agglomerate.json"),
