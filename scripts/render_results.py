@@ -237,6 +237,48 @@ def eth_ucy_simmf_kl_step_mean(results: Path) -> str:
                           method="simmf")
 
 
+def eth_ucy_ablation(results: Path) -> str:
+    """simmf, w/o A, w/o T and scept on zara1 and eth, the same data, 250 steps and seeds 0-2 (joint modes): simmf
+    and scept from ``results/diagnostics/eth_ucy_seeds.json``, the ablations from ``eth_ucy_ablation.json``; each
+    other variant compared with simmf (better only beyond the combined std)."""
+    seeds = [r for r in read_records(results / "diagnostics" / "eth_ucy_seeds.json") if r.modes == "joint"
+             and not r.curve]
+    abl = [r for r in read_records(results / "diagnostics" / "eth_ucy_ablation.json") if r.modes == "joint"
+           and not r.curve]
+    if not abl:
+        return "- Not run yet."
+    feats = {"simmf": ("yes", "per 1.6 s"), "wo_A": ("no", "per 1.6 s"), "wo_T": ("yes", "one per horizon"),
+             "scept": ("no", "one per horizon")}
+    lines = ["| split | variant | attention (A) | latents (T) | steps | seeds | N = 1 minADE / minFDE | N = 5 | N = 20 | "
+             "train s per seed |", "|---|---|---|---|---|---|---|---|---|---|"]
+    verdicts = []
+    for split in ("zara1", "eth"):
+        arms = [(m, [r for r in (abl if m.startswith("wo_") else seeds) if r.method == m and r.split == split])
+                for m in feats]
+        arms = [(m, recs) for m, recs in arms if recs]
+        if len(arms) < 2 or arms[0][0] != "simmf":
+            continue
+        for m, recs in arms:
+            one = _one(recs, metric="min_fde_20")
+            assert one is not None
+            wall = f"{one.train_wall_s:,.0f}" if one.train_wall_s else "–"
+            lines.append(f"| {split} | `{m}` | {feats[m][0]} | {feats[m][1]} | {one.train_steps} | {len(one.seeds)} | "
+                         + " | ".join(_pair(recs, n, {}) for n in (1, 5, 20)) + f" | {wall} |")
+        base = arms[0][1]
+        for m, recs in arms[1:]:
+            parts = []
+            for n in (1, 5, 20):
+                for metric in (f"min_ade_{n}", f"min_fde_{n}"):
+                    a, b = _one(base, metric=metric), _one(recs, metric=metric)
+                    if a is None or b is None:
+                        continue
+                    gap, spread = b.value - a.value, _combined_std(a, b)
+                    word = (f"`{m}` better" if gap < 0 else "`simmf` better") if abs(gap) > spread else "within noise"
+                    parts.append(f"{metric} {word} ({gap:+.3f} m; combined std {spread:.3f})")
+            verdicts.append(f"{split}, `{m}` vs `simmf`: " + ", ".join(parts))
+    return "\n".join(lines) + "\n\n" + "; ".join(verdicts) + "."
+
+
 SIMMF_FULL = Path("diagnostics") / "eth_ucy_simmf_full.json"
 
 
@@ -564,6 +606,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_simmf_kl_weight": eth_ucy_simmf_kl_weight,
     "eth_ucy_simmf_kl_step_mean": eth_ucy_simmf_kl_step_mean,
     "eth_ucy_simmf_full": eth_ucy_simmf_full,
+    "eth_ucy_ablation": eth_ucy_ablation,
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
     "eth_ucy_seeds_agglomerate": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_agglomerate.json"),
