@@ -249,8 +249,8 @@ def eth_ucy_ablation(results: Path) -> str:
         return "- Not run yet."
     feats = {"simmf": ("yes", "per 1.6 s"), "wo_A": ("no", "per 1.6 s"), "wo_T": ("yes", "one per horizon"),
              "scept": ("no", "one per horizon")}
-    lines = ["| split | variant | attention (A) | latents (T) | steps | seeds | N = 1 minADE / minFDE | N = 5 | N = 20 | "
-             "train s per seed |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| split | variant | attention (A) | latents (T) | steps | seeds | N = 1 minADE / minFDE | N = 5 | "
+             "N = 20 | train s per seed |", "|---|---|---|---|---|---|---|---|---|---|"]
     verdicts = []
     for split in ("zara1", "eth"):
         arms = [(m, [r for r in (abl if m.startswith("wo_") else seeds) if r.method == m and r.split == split])

@@ -227,7 +227,7 @@ def test_kl_step_mean_divides_the_kl_term_by_the_number_of_latent_steps() -> Non
     kl_term = o1["kl"] * (b.num_cliques if base.config.latent.kl_reduction == "sum" else 1)
     expected = o1["total"] - o1["kl_weight"] * kl_term * (1.0 - 1.0 / s_lat)
     torch.testing.assert_close(o2["total"], expected, rtol=1e-5, atol=1e-6)
-    with pytest.raises(ValueError, match="latent.kl_step_reduction"):
+    with pytest.raises(ValueError, match=r"latent\.kl_step_reduction"):
         tiny_config("simmf", **{"latent.kl_step_reduction": "max"})
 
 
