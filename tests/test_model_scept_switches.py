@@ -4,10 +4,12 @@ CVaR-weighted matching, the tracking loss, Frobenius matching, KL direction / re
 from __future__ import annotations
 
 import itertools
+from typing import Any
 
 import numpy as np
 import pytest
 import torch
+from torch import Tensor
 
 from simmf.model import SIMMF, build_clique_batch
 from simmf.model import losses as L
@@ -195,32 +197,31 @@ def test_scept_loss_reports_tracking_of_its_own_guide_and_kl_switches() -> None:
     assert abs(float(out["kl"]) - float(out2["kl"])) > 1e-9
 
 
-def test_free_bits_floor_the_kl_term_only() -> None:
+def _simmf_losses_with(switch: dict[str, object], seed: int) -> tuple[SIMMF, Any, dict[str, Tensor], dict[str, Tensor]]:
+    """The tiny simmf and a copy of it (same weights) with ``switch`` applied: (model, batch, loss of the model,
+    loss of the copy), both at a late step (full KL weight) under the same random ``seed``."""
     torch.manual_seed(0)
     base = SIMMF(tiny_config("simmf")).train()
-    fb = SIMMF(tiny_config("simmf", **{"latent.free_bits_nats": 5.0})).train()
-    fb.load_state_dict(base.state_dict())
+    other = SIMMF(tiny_config("simmf", **switch)).train()
+    other.load_state_dict(base.state_dict())
     b = _batch(base)
-    torch.manual_seed(2)
-    o1 = base.loss(b, step=10_000)  # type: ignore[arg-type]
-    torch.manual_seed(2)
-    o2 = fb.loss(b, step=10_000)  # type: ignore[arg-type]
+    out = []
+    for m in (base, other):
+        torch.manual_seed(seed)
+        out.append(m.loss(b, step=10_000))  # type: ignore[arg-type]
+    return base, b, out[0], out[1]
+
+
+def test_free_bits_floor_the_kl_term_only() -> None:
+    _, _, o1, o2 = _simmf_losses_with({"latent.free_bits_nats": 5.0}, seed=2)
     torch.testing.assert_close(o1["kl"], o2["kl"])  # the reported KL is the raw one
     assert float(o2["total"]) > float(o1["total"])  # 5 nats per latent step is far above the KL here
 
 
 def test_kl_step_mean_divides_the_kl_term_by_the_number_of_latent_steps() -> None:
-    torch.manual_seed(0)
-    base = SIMMF(tiny_config("simmf")).train()
+    base, b, o1, o2 = _simmf_losses_with({"latent.kl_step_reduction": "mean"}, seed=3)
     s_lat = base.config.num_latent_steps
     assert s_lat > 1  # the tiny simmf has several latent steps, else sum == mean trivially
-    mean = SIMMF(tiny_config("simmf", **{"latent.kl_step_reduction": "mean"})).train()
-    mean.load_state_dict(base.state_dict())
-    b = _batch(base)
-    torch.manual_seed(3)
-    o1 = base.loss(b, step=10_000)  # type: ignore[arg-type]
-    torch.manual_seed(3)
-    o2 = mean.loss(b, step=10_000)  # type: ignore[arg-type]
     torch.testing.assert_close(o1["kl"], o2["kl"])  # the reported KL stays the per-clique sum
     assert float(o1["kl"]) > 0
     assert base.config.latent.free_bits_nats == 0  # the KL term is then the raw KL, reduced over cliques
