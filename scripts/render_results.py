@@ -283,8 +283,8 @@ SIMMF_FULL = Path("diagnostics") / "eth_ucy_simmf_full.json"
 
 
 def eth_ucy_simmf_full(results: Path) -> str:
-    """simmf trained with the calibration's full budget (the ``eth_ucy`` train preset, one seed per split;
-    ``results/diagnostics/eth_ucy_simmf_full.json``) next to our scept preset's calibration run
+    """simmf (and w/o T) trained with the calibration's full budget (the ``eth_ucy`` train preset, one seed per
+    split; ``results/diagnostics/eth_ucy_simmf_full.json``) next to our scept preset's calibration run
     (``results/eth_ucy.json``) and the original ScePT; then both learning curves at the steps both kept."""
     path = results / SIMMF_FULL
     recs = read_records(path) if path.is_file() else []
@@ -296,8 +296,8 @@ def eth_ucy_simmf_full(results: Path) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     curve = ["| split | step | `simmf` N = 20 minADE / minFDE | `scept` N = 20 |", "|---|---|---|---|"]
     for split, orig in SCEPT_ORIGINAL_ETH_UCY.items():
-        arms = [("`simmf`", [r for r in recs if not r.curve and r.method == "simmf"]),
-                ("`scept` preset (calibration run)", [r for r in scept if not r.curve and r.method == "scept"])]
+        arms = [(f"`{m}`", [r for r in recs if not r.curve and r.method == m]) for m in ("simmf", "wo_T")]
+        arms.append(("`scept` preset (calibration run)", [r for r in scept if not r.curve and r.method == "scept"]))
         for label, arm in arms:
             for modes in ("joint", "per_agent"):
                 where: dict[str, object] = {"split": split, "modes": modes}
