@@ -4,6 +4,7 @@ attention masking, encoders on partial histories, loss terms."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 from torch import nn
 
@@ -109,13 +110,15 @@ def test_gru_cell_update_from_precomputed_gates_is_nn_grucell() -> None:
     torch.testing.assert_close(gru_cell_update(cell, gates, h), cell(x, h))
 
 
-def test_policy_step_with_segment_gates_equals_the_plain_grucell_and_per_row_heads() -> None:
+@pytest.mark.parametrize("static_context", [True, False])
+def test_policy_step_with_segment_gates_equals_the_plain_grucell_and_per_row_heads(static_context: bool) -> None:
     """The fast policy step (fixed inputs' gates computed once per segment, each dynamics head on its own rows)
     against the reference: nn.GRUCell on the concatenated input, every head on every row, kept by dynamics id.
     Values and gradients agree; a head no row uses gets a zero gradient."""
     torch.manual_seed(0)
     k, hid, di, a, b, xd, pd = 4, 16, 8, 3, 2, 10, 9
-    pol = ClosedLoopPolicy(xd, pd, k, hid, di, (12,), num_dynamics=2, guide_hidden=6, z_to_head=True)
+    pol = ClosedLoopPolicy(xd, pd, k, hid, di, (12,), num_dynamics=2, guide_hidden=6, z_to_head=True,
+                           static_context=static_context)
     rows = a * b
     h, ego = torch.randn(rows, hid), torch.randn(rows, EGO_FEATURES)
     z = torch.nn.functional.one_hot(torch.randint(0, k, (rows,)), k).float()
@@ -126,7 +129,8 @@ def test_policy_step_with_segment_gates_equals_the_plain_grucell_and_per_row_hea
 
     def reference(dyn: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         inter = pol.interaction(h, pf, dst)
-        h2 = pol.gru(torch.cat([ego, z, inter, ctx[agent], guide], -1), h)
+        static = [ctx[agent]] if static_context else []  # without static_context the GRU takes no ctx
+        h2 = pol.gru(torch.cat([ego, z, inter, *static, guide], -1), h)
         inp = torch.cat([h2, ego, guide, z], -1)
         raw = pol.heads[0](inp)
         raw = torch.where((dyn == 1)[:, None], pol.heads[1](inp), raw)

@@ -112,33 +112,39 @@ def test_guide_waypoints_change_with_the_latent() -> None:
     b = _batch(m)
     x, _ = m.encode(b)  # type: ignore[arg-type]
     t = b.target_index  # type: ignore[attr-defined]
-    _, ctx = m.policy.initial_state(x[t])
+    ctx = torch.relu(m.policy.ctx(x[t]))
     k = m.config.latent.num_categories
     z_a = torch.arange(k)[None].expand(t.numel(), -1)  # hypothesis j holds category j
     rows, table = m._guide_segment(m._guide_start(x[t], k), z_a, ctx, 8)
-    assert table.shape == (t.numel(), k, 8, 2) and rows.g.shape[0] == t.numel() * k
+    assert table.shape == (t.numel(), k, 8, 2) and rows.g is not None and rows.g.shape[0] == t.numel() * k
     table = table.detach()
     for i, j in itertools.combinations(range(k), 2):  # every pair of categories differs
         assert float((table[:, i] - table[:, j]).abs().max()) > 1e-4
 
 
-@pytest.mark.parametrize("preset", ["simmf", "scept"])
-def test_shared_guide_rows_equal_the_guide_run_on_every_hypothesis(preset: str) -> None:
+@pytest.mark.parametrize(("preset", "h0_latent"), list(itertools.product(["simmf", "scept"], [False, True])))
+def test_shared_guide_rows_equal_the_guide_run_on_every_hypothesis(preset: str, h0_latent: bool) -> None:
     """The decoder runs the guide once per distinct (agent, own latent prefix); the reference runs it on every
-    (agent, hypothesis) row with that hypothesis' own latents. The waypoints are the same."""
+    (agent, hypothesis) row with that hypothesis' own latents (with ``guide_h0_latent``, from ``g_0`` of
+    ``[x, one-hot z_0]``). The waypoints are the same."""
     torch.manual_seed(0)
-    m = SIMMF(tiny_config(preset)).eval()
+    m = SIMMF(tiny_config(preset, **{"policy.guide_h0_latent": h0_latent})).eval()
     b = _batch(m)
     x_all, e = m.encode(b)  # type: ignore[arg-type]
     with torch.no_grad():
         dec = m._decode(b, x_all, e, 6, 2, train=True)  # type: ignore[arg-type]
         tg = m._targets(b, x_all, e)  # type: ignore[arg-type]
-        _, ctx = m.policy.initial_state(tg.x)
+        ctx = torch.relu(m.policy.ctx(tg.x))
         at, nb = dec.traj.shape[:2]
         own = dec.zseq[dec.clique_of, :, :, dec.slot_of]  # [A_t, B, S]
-        g = m.policy.guide_initial_state(tg.x)[:, None].expand(-1, nb, -1).reshape(at * nb, -1)
-        c = ctx[:, None].expand(-1, nb, -1).reshape(at * nb, -1)
         k, seg_len, t_len = m.config.latent.num_categories, m.config.steps_per_latent, m.config.time.horizon_steps
+        x_rows = tg.x[:, None].expand(-1, nb, -1).reshape(at * nb, -1)
+        if h0_latent:  # the reference g_0: tanh(Linear([x, one-hot z_0])) on every (agent, hypothesis) row
+            z0 = torch.nn.functional.one_hot(own[:, :, 0].reshape(-1), k).to(x_rows.dtype)
+            g = torch.tanh(m.policy.guide_h0(torch.cat([x_rows, z0], -1)))
+        else:
+            g = torch.tanh(m.policy.guide_h0(x_rows))
+        c = ctx[:, None].expand(-1, nb, -1).reshape(at * nb, -1)
         want = []
         for step in range(t_len):
             zoh = torch.nn.functional.one_hot(own[:, :, step // seg_len].reshape(-1), k).to(c.dtype)
@@ -149,7 +155,13 @@ def test_shared_guide_rows_equal_the_guide_run_on_every_hypothesis(preset: str) 
     distinct = {(a, int(own[a, j, 0])) for a in range(at) for j in range(nb)}
     with torch.no_grad():
         rows, _ = m._guide_segment(m._guide_start(tg.x, nb), own[:, :, 0], ctx, 1)
-    assert rows.g.shape[0] == len(distinct) < at * nb  # one row per (agent, first latent), not per hypothesis
+    assert rows.g is not None and rows.g.shape[0] == len(distinct) < at * nb  # one row per (agent, first latent)
+    if h0_latent:  # g_0 itself depends on the latent: two categories of one agent start apart
+        with torch.no_grad():
+            g0 = m.policy.guide_initial_state(tg.x[:1].expand(2, -1), torch.eye(k)[:2])
+        assert float((g0[0] - g0[1]).abs().max()) > 1e-4
+        with pytest.raises(ValueError, match="z_onehot"):
+            m.policy.guide_initial_state(tg.x)
 
 
 def test_one_latent_step_changes_only_the_steps_it_governs() -> None:
@@ -308,3 +320,36 @@ def test_frozen_middle_layers_keep_their_initial_weights_and_the_rest_trains(fro
             if frozen:
                 assert p.grad is None
     assert all(not torch.equal(p.detach(), before[id(p)]) for layer in around for p in layer.parameters())
+
+
+def test_policy_without_static_context_sees_the_history_only_through_the_guide() -> None:
+    """``policy.static_context: false`` (ScePT's obs LSTM): the policy GRU starts from the current state and
+    takes no static encoding, so with the guide's waypoints held fixed the rollout does not depend on the
+    encoding; with the default wiring it does. Both need the guide."""
+    torch.manual_seed(0)
+    for static in (True, False):
+        m = SIMMF(tiny_config("scept", **{"policy.static_context": static})).eval()
+        pol = m.policy
+        assert pol.h0.in_features == (pol.ctx.in_features if static else 7)
+        b = _batch(m)
+        x_all, e = m.encode(b)  # type: ignore[arg-type]
+        with torch.no_grad():
+            tg = m._targets(b, x_all, e)  # type: ignore[arg-type]
+            at, k = tg.x.shape[0], m.config.latent.num_categories
+            z = torch.nn.functional.one_hot(torch.arange(at) % k, k).float()
+            agent = torch.arange(at)
+            ctx = torch.relu(pol.ctx(tg.x))
+            gates = pol.static_input_gates(z, ctx, agent)
+            gates_other = pol.static_input_gates(z, ctx + 1.0, agent)
+        if static:
+            assert float((gates - gates_other).abs().max()) > 1e-4
+        else:
+            torch.testing.assert_close(gates, gates_other)
+            ego0 = torch.randn(at, 7)
+            h_a, _ = pol.initial_state(tg.x, ego0)
+            h_b, _ = pol.initial_state(tg.x + 1.0, ego0)
+            torch.testing.assert_close(h_a, h_b)  # h_0 from the state only
+    with pytest.raises(ValueError, match=r"policy\.static_context"):
+        tiny_config("simmf", **{"policy.guide": False, "policy.static_context": False})
+    with pytest.raises(ValueError, match=r"policy\.guide_h0_latent"):
+        tiny_config("simmf", **{"policy.guide": False, "policy.guide_h0_latent": True})

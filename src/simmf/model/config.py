@@ -186,7 +186,14 @@ class PolicyConfig:
     matching and tracking terms (:class:`LossConfig`). ``z_to_head``: the latent one-hot also enters the
     action head, not only the GRU input (ScePT's action MLP takes ``z``). ``head_frozen_middle``: the action
     head's hidden-to-hidden layers (``mlp_hidden[0] -> mlp_hidden[1]``, ...) keep their random initial weights
-    and are never trained, as ScePT's ``simplelinear`` (its 128 -> 64 layer of the action net)."""
+    and are never trained, as ScePT's ``simplelinear`` (its 128 -> 64 layer of the action net).
+
+    ``static_context`` (ours, default on): the policy GRU takes the agent's static encoding (history, map,
+    attention) as an input at every step and starts from a map of it. Off, it is wired as ScePT's obs LSTM: no
+    static encoding, the initial state a map of the agent's current state (ego features at ``t = 0``), so that
+    the history reaches the rollout only through the guide's waypoints. ``guide_h0_latent`` (ScePT's): the
+    guide's initial state is a map of ``[x, one-hot z]`` (the first latent step's category), not of ``x``
+    alone."""
 
     hidden: int = 64
     interaction_hidden: int = 32
@@ -195,6 +202,8 @@ class PolicyConfig:
     guide_hidden: int = 128
     z_to_head: bool = False
     head_frozen_middle: bool = False
+    static_context: bool = True
+    guide_h0_latent: bool = False
     control_limits: dict[str, tuple[float, float]] = dataclasses.field(default_factory=_default_limits)
     dynamics: dict[str, str] = dataclasses.field(default_factory=_default_dynamics)
 
@@ -409,6 +418,9 @@ def validate(cfg: ModelConfig) -> None:
     p = cfg.policy
     _require(p.hidden >= 1 and p.interaction_hidden >= 1, "policy.hidden", "must be >= 1")
     _require(p.guide_hidden >= 1, "policy.guide_hidden", "must be >= 1")
+    _require(p.guide or not p.guide_h0_latent, "policy.guide_h0_latent", "needs policy.guide: true")
+    _require(p.guide or p.static_context, "policy.static_context",
+             "false needs policy.guide: true (without the guide the rollout would never see the history)")
     for name in cfg.agent_types:
         _require(name in p.control_limits, f"policy.control_limits.{name}", "missing for a configured type")
         _require(name in p.dynamics, f"policy.dynamics.{name}", "missing for a configured type")

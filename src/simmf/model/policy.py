@@ -10,13 +10,15 @@ Rows are (agent, hypothesis) pairs, ``R = A_t * B``; pairs are (ordered clique p
    neighbour type one-hot) -> ``phi = MLP`` ``[Pr, Di]``, additive attention with the GRU state as
    query (segment softmax over the row's neighbours: no padding, zeros when alone) -> ``[R, Di]``;
 3. ``h' = GRUCell([ego, one-hot z_t, interaction, ctx], h)`` with ``ctx = ReLU(Linear(x))`` the static
-   encoding and ``h_0 = tanh(Linear(x))``;
+   encoding and ``h_0 = tanh(Linear(x))``; with ``static_context`` off (ScePT's obs LSTM) the input has no
+   ``ctx`` and ``h_0 = tanh(Linear(ego_0))``, a map of the current state;
 4. raw controls ``[R, 2]`` from a per-dynamics head ``MLP([h', ego])``; the model bounds them
    (``tanh * limits``) and integrates them (:mod:`simmf.model.dynamics`).
 
 With the **guide** on (ScePT's guide GRU, ``PolicyConfig.guide``), a second GRU cell ``g`` (width
 ``Hg``) runs one step ahead of the policy: ``g' = GRUCell([ctx, one-hot z_t], g)`` with
-``g_0 = tanh(Linear(x))`` and the reference waypoint ``w_t = Linear(g') * pos_scale`` (agent frame at
+``g_0 = tanh(Linear(x))`` (``tanh(Linear([x, one-hot z_0]))`` with ``guide_h0_latent``, ScePT's) and the
+reference waypoint ``w_t = Linear(g') * pos_scale`` (agent frame at
 ``t``, m). The policy's GRU input and head then also take the offsets ``(w_{t-1} - p, w_t - p) /
 pos_scale`` ``[R, 4]`` from the current predicted position ``p`` (``w_{-1} = 0``, the start). With
 ``z_to_head`` the one-hot ``z_t`` enters the action head as well.
@@ -65,10 +67,12 @@ class ClosedLoopPolicy(nn.Module):
 
     def __init__(self, x_dim: int, pair_dim: int, num_categories: int, hidden: int, interaction_hidden: int,
                  mlp_hidden: tuple[int, ...], num_dynamics: int, guide_hidden: int = 0, z_to_head: bool = False,
-                 head_frozen_middle: bool = False) -> None:
+                 head_frozen_middle: bool = False, static_context: bool = True, guide_h0_latent: bool = False) -> None:
         super().__init__()
         self.hidden = hidden
-        self.h0 = nn.Linear(x_dim, hidden)
+        self.static_context = static_context
+        self.ctx_width = hidden if static_context else 0  # columns of the static context in the GRU input
+        self.h0 = nn.Linear(x_dim if static_context else EGO_FEATURES, hidden)
         self.ctx = nn.Linear(x_dim, hidden)
         self.phi = mlp([pair_dim, interaction_hidden, interaction_hidden])
         self.att_q = nn.Linear(hidden, interaction_hidden)
@@ -77,15 +81,16 @@ class ClosedLoopPolicy(nn.Module):
         self.guided = guide_hidden > 0
         self.z_to_head = z_to_head
         g_dim = GUIDE_FEATURES if self.guided else 0
-        self.gru = nn.GRUCell(EGO_FEATURES + num_categories + interaction_hidden + hidden + g_dim, hidden)
+        self.gru = nn.GRUCell(EGO_FEATURES + num_categories + interaction_hidden + self.ctx_width + g_dim, hidden)
         head_in = hidden + EGO_FEATURES + g_dim + (num_categories if z_to_head else 0)
         self.heads = nn.ModuleList(mlp([head_in, *mlp_hidden, 2]) for _ in range(num_dynamics))
         if head_frozen_middle:  # PolicyConfig.head_frozen_middle: ScePT's untrained simplelinear middle layers
             for layer in self.head_middle_layers():
                 layer.requires_grad_(False)
         self.interaction_hidden = interaction_hidden
+        self.guide_h0_latent = guide_h0_latent and self.guided
         if self.guided:
-            self.guide_h0 = nn.Linear(x_dim, guide_hidden)
+            self.guide_h0 = nn.Linear(x_dim + (num_categories if self.guide_h0_latent else 0), guide_hidden)
             self.guide_gru = nn.GRUCell(hidden + num_categories, guide_hidden)
             self.guide_out = nn.Linear(guide_hidden, 2)
 
@@ -93,8 +98,13 @@ class ClosedLoopPolicy(nn.Module):
         """The action heads' hidden-to-hidden Linear layers (all but each head's first and last)."""
         return [m for head in self.heads for m in [m for m in head.modules() if isinstance(m, nn.Linear)][1:-1]]
 
-    def guide_initial_state(self, x: Tensor) -> Tensor:
-        """Static encodings ``x [A, Dx]`` -> guide state ``g_0 [A, Hg]``."""
+    def guide_initial_state(self, x: Tensor, z_onehot: Tensor | None = None) -> Tensor:
+        """Static encodings ``x [U, Dx]`` (and, with ``guide_h0_latent``, the first latent step's one-hot
+        ``z_onehot [U, K]``) -> guide state ``g_0 [U, Hg]``."""
+        if self.guide_h0_latent:
+            if z_onehot is None:
+                raise ValueError("ClosedLoopPolicy: guide_h0_latent needs the first latent step's z_onehot")
+            x = torch.cat([x, z_onehot], -1)
         return torch.tanh(self.guide_h0(x))
 
     def guide_input_gates(self, ctx: Tensor, agent: Tensor, z: Tensor) -> Tensor:
@@ -117,14 +127,18 @@ class ClosedLoopPolicy(nn.Module):
         """The policy GRU's input gates of the inputs that stay fixed over a latent segment, ``[R, 3 H]``: the
         latent ``z_onehot [R, K]`` and the static context ``ctx [A, H]`` of each row's agent ``agent_of_row [R]``
         (plus ``b_ih``). :meth:`forward` adds the gates of the per-step inputs."""
-        w = self.gru.weight_ih  # [3 H, Dg]; columns: ego, z, interaction, ctx, guide offsets (forward's order)
+        w = self.gru.weight_ih  # [3 H, Dg]; columns: ego, z, interaction, ctx (if static_context), guide offsets
         k, c0 = z_onehot.shape[-1], EGO_FEATURES + z_onehot.shape[-1] + self.interaction_hidden
-        per_agent = F.linear(ctx, w[:, c0:c0 + self.hidden], self.gru.bias_ih)  # [A, 3 H]
-        return per_agent[agent_of_row] + F.linear(z_onehot, w[:, EGO_FEATURES:EGO_FEATURES + k])
+        z_gates = F.linear(z_onehot, w[:, EGO_FEATURES:EGO_FEATURES + k], self.gru.bias_ih)  # [R, 3 H]
+        if not self.static_context:
+            return z_gates
+        return F.linear(ctx, w[:, c0:c0 + self.hidden])[agent_of_row] + z_gates
 
-    def initial_state(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        """Static encodings ``x [A, Dx]`` -> (``h_0 [A, H]``, ``ctx [A, H]``)."""
-        return torch.tanh(self.h0(x)), torch.relu(self.ctx(x))
+    def initial_state(self, x: Tensor, ego0: Tensor) -> tuple[Tensor, Tensor]:
+        """Static encodings ``x [A, Dx]`` and ego features of the current state ``ego0 [A, 7]`` -> (``h_0 [A, H]``,
+        ``ctx [A, H]``). ``h_0`` is a map of ``x`` with ``static_context``, of ``ego0`` without (ScePT's obs LSTM
+        starts from the current state)."""
+        return torch.tanh(self.h0(x if self.static_context else ego0)), torch.relu(self.ctx(x))
 
     def interaction(self, h: Tensor, pair_feats: Tensor, dst: Tensor) -> Tensor:
         """Attention summary ``[R, Di]`` of the neighbours ``pair_feats [Pr, Dp]`` of rows ``dst [Pr]``."""
@@ -141,7 +155,8 @@ class ClosedLoopPolicy(nn.Module):
         """One step: rows' GRU state ``h [R, H]``, ``ego [R, 7]``, ``z_onehot [R, K]``, the gates of the segment's
         fixed inputs ``static_gates [R, 3 H]`` (:meth:`static_input_gates`), pair features ``[Pr, Dp]`` of rows
         ``pair_dst [Pr]``, dynamics id ``dyn [R]``, guide offsets ``guide_feats [R, 4]`` (required when guided)
-        -> (raw controls ``[R, 2]``, ``h' [R, H]``). The GRU input is ``[ego, z, interaction, ctx, guide]``."""
+        -> (raw controls ``[R, 2]``, ``h' [R, H]``). The GRU input is ``[ego, z, interaction, ctx, guide]`` (no ``ctx``
+        without ``static_context``)."""
         inter = self.interaction(h, pair_feats, pair_dst)
         extra = []
         if self.guided:
@@ -150,7 +165,7 @@ class ClosedLoopPolicy(nn.Module):
             extra = [guide_feats]
         w = self.gru.weight_ih
         c_inter = EGO_FEATURES + z_onehot.shape[-1]
-        c_guide = c_inter + self.interaction_hidden + self.hidden
+        c_guide = c_inter + self.interaction_hidden + self.ctx_width
         w_step = torch.cat([w[:, :EGO_FEATURES], w[:, c_inter:c_inter + self.interaction_hidden], w[:, c_guide:]], 1)
         h = gru_cell_update(self.gru, static_gates + F.linear(torch.cat([ego, inter, *extra], -1), w_step), h)
         inp = torch.cat([h, ego, *extra, *([z_onehot] if self.z_to_head else [])], -1)

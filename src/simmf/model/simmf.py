@@ -177,9 +177,10 @@ class _GuideRows:
     joint modes of a clique that differ only in the other members' latents. Running it once per row instead
     of once per (agent, hypothesis) is the same computation on fewer rows."""
 
-    g: Tensor  # [U, Hg] guide state after the segments decoded so far
+    g: Tensor | None  # [U, Hg] guide state after the segments decoded so far (None: not started, guide_h0_latent)
     agent: Tensor  # [U] target-local agent of each row
     row_of: Tensor  # [A_t, M] the row of each (agent, hypothesis)
+    x: Tensor  # [A_t, Dx] the target agents' static encodings
 
 
 class SIMMF(nn.Module):
@@ -241,7 +242,9 @@ class SIMMF(nn.Module):
         self.pair_dim = pair_dim
         self.policy = ClosedLoopPolicy(x_dim, pair_dim, k, hp, cfg.policy.interaction_hidden, cfg.policy.mlp_hidden,
                                        num_dynamics=2, guide_hidden=cfg.policy.guide_hidden if cfg.policy.guide else 0,
-                                       z_to_head=cfg.policy.z_to_head, head_frozen_middle=cfg.policy.head_frozen_middle)
+                                       z_to_head=cfg.policy.z_to_head, head_frozen_middle=cfg.policy.head_frozen_middle,
+                                       static_context=cfg.policy.static_context,
+                                       guide_h0_latent=cfg.policy.guide_h0_latent)
         self.fut_enc = FutureEncoder(e.future_hidden, e.position_scale_m, e.velocity_scale_mps)
         df = 2 * e.future_hidden
         # potentials: static inputs (x_i; e_ij) and dynamic ones (h_i; h_i, h_j, rel_ij; + future for q)
@@ -341,11 +344,12 @@ class SIMMF(nn.Module):
             y_steps = self.fut_enc(batch.fut[targets], batch.fut_mask[targets])
             y_seg = self.fut_enc.segments(y_steps, seg_len, n_seg)  # [A_t, S, 2 Df]
 
-        h0, ctx = self.policy.initial_state(x)
+        speed0 = dyn.initial_speed(tg.s0, dyn_t)
+        h0, ctx = self.policy.initial_state(x, ego_features(tg.s0, speed0, self.pos_scale, self.vel_scale))
         pre_p = self.prior.prepare(x, e_c)
         pre_q = self.posterior.prepare(x, e_c) if train else None
         state = tg.s0[:, None]  # [A_t, 1, 5]
-        speed = dyn.initial_speed(tg.s0, dyn_t)[:, None]
+        speed = speed0[:, None]
         h = h0[:, None]
         traj = state.new_zeros((at, 1, 0, 5))
         guided = self.policy.guided
@@ -521,11 +525,12 @@ class SIMMF(nn.Module):
         if zseq.shape[2] != cfg.num_latent_steps:
             raise ValueError(f"rollout_latents: zseq has {zseq.shape[2]} latent steps, the model "
                              f"{cfg.num_latent_steps}")
-        h0, ctx = self.policy.initial_state(tg.x)
+        speed0 = dyn.initial_speed(tg.s0, tg.dyn_t)
+        h0, ctx = self.policy.initial_state(tg.x, ego_features(tg.s0, speed0, self.pos_scale, self.vel_scale))
         guide = self._guide_start(tg.x, b) if self.policy.guided else None
-        seg = _Segment(state=tg.s0[:, None].expand(-1, b, -1), speed=dyn.initial_speed(tg.s0, tg.dyn_t)[:, None].expand(
-            -1, b), h=h0[:, None].expand(-1, b, -1), prev_wp=tg.s0.new_zeros((at, b, 2)),
-            zoh=tg.s0.new_zeros((at, b, k)))
+        seg = _Segment(state=tg.s0[:, None].expand(-1, b, -1), speed=speed0[:, None].expand(-1, b),
+                       h=h0[:, None].expand(-1, b, -1), prev_wp=tg.s0.new_zeros((at, b, 2)),
+                       zoh=tg.s0.new_zeros((at, b, k)))
         out = []
         for s in range(cfg.num_latent_steps):
             z_a = zseq[tg.clique_of, :, s, tg.slot_of]  # [A_t, B]
@@ -584,8 +589,8 @@ class SIMMF(nn.Module):
         """The guide before any latent step: one row per target agent (encodings ``x [A_t, Dx]``), shared by its
         ``num_hypotheses`` hypotheses."""
         agent = torch.arange(x.shape[0], device=x.device)
-        return _GuideRows(g=self.policy.guide_initial_state(x), agent=agent,
-                          row_of=agent[:, None].expand(-1, num_hypotheses))
+        g = None if self.policy.guide_h0_latent else self.policy.guide_initial_state(x)  # else: at the first segment
+        return _GuideRows(g=g, agent=agent, row_of=agent[:, None].expand(-1, num_hypotheses), x=x)
 
     def _guide_segment(self, guide: _GuideRows, z_a: Tensor, ctx: Tensor, num_steps: int
                        ) -> tuple[_GuideRows, Tensor]:
@@ -596,14 +601,18 @@ class SIMMF(nn.Module):
         pairs, row_of = torch.unique((guide.row_of * k + z_a).reshape(-1), return_inverse=True)  # [U'], [A_t * B]
         parent, z_u = pairs // k, pairs % k
         agent = guide.agent[parent]
-        g, gates_in = guide.g[parent], self.policy.guide_input_gates(ctx, agent, z_u)  # [U', Hg], [U', 3 Hg]
+        gates_in = self.policy.guide_input_gates(ctx, agent, z_u)  # [U', 3 Hg]
+        if guide.g is None:  # guide_h0_latent: g_0 from [x, one-hot z] of the first latent step
+            g = self.policy.guide_initial_state(guide.x[agent], F.one_hot(z_u, k).to(guide.x.dtype))  # [U', Hg]
+        else:
+            g = guide.g[parent]
         out = []
         for _ in range(num_steps):
             wp, g = self.policy.guide_step(g, gates_in, self.pos_scale)
             out.append(wp)
         row_of = row_of.reshape(z_a.shape)
         waypoints = torch.stack(out, 1) if out else ctx.new_zeros((pairs.numel(), 0, 2))  # [U', L, 2]
-        return _GuideRows(g=g, agent=agent, row_of=row_of), waypoints[row_of]
+        return _GuideRows(g=g, agent=agent, row_of=row_of, x=guide.x), waypoints[row_of]
 
     @staticmethod
     def _candidate_z(par: Tensor, qi: Tensor, digit_pow: Tensor, k: int, nmax: int,
