@@ -32,14 +32,19 @@ ROOT = Path(__file__).resolve().parents[1]
 AGGLOMERATE = Path("diagnostics") / "eth_ucy_agglomerate.json"
 
 #: The row label of the current calibration run (``results/eth_ucy.json``).
-NOW_LABEL = "`scept` preset (this repo), ScePT's clique split"
+NOW_LABEL = "`scept` preset (this repo), ScePT's clique split and policy wiring"
+
+#: The calibration run of the scept preset before ScePT's policy wiring (``policy.static_context``,
+#: ``policy.guide_h0_latent``) joined the ``eth_ucy`` train preset.
+BEFORE_WIRING = Path("diagnostics") / "eth_ucy_cal_before_wiring.json"
 
 #: Other full-budget calibration runs of the scept preset (probes of one switch, then earlier runs, newest
 #: first), each (results file, row label): drawn under the current one (``results/eth_ucy.json``) in
 #: :func:`eth_ucy_calibration`; a missing file or split is skipped.
 CALIBRATION_OTHERS: tuple[tuple[Path, str], ...] = (
+    (BEFORE_WIRING, "`scept` preset before the policy wiring (its policy reads the history encoding)"),
     (Path("diagnostics") / "eth_ucy_cal_init10.json",
-     "the same with `latent.potential_init_scale=10` (probe, not the preset)"),
+     "the preset before the policy wiring, with `latent.potential_init_scale=10` (probe)"),
     (AGGLOMERATE, "`scept` preset, agglomerated cliques (before)"),
 )
 
@@ -237,6 +242,15 @@ def eth_ucy_simmf_kl_step_mean(results: Path) -> str:
                           method="simmf")
 
 
+def eth_ucy_policy_wiring(results: Path) -> str:
+    """The scept preset, 250 steps on zara1 and eth, 3 seeds: our policy wiring (the scept arm of
+    ``results/diagnostics/eth_ucy_seeds.json``) against ScePT's (``policy.static_context=false``,
+    ``policy.guide_h0_latent=true``; the scept arm of ``results/diagnostics/eth_ucy_seeds_wiring.json``)."""
+    return _compare_files(results, ("policy sees the history encoding (ours)", "eth_ucy_seeds.json"),
+                          ("ScePT's wiring: history only through the guide", "eth_ucy_seeds_wiring.json"),
+                          splits=("zara1", "eth"))
+
+
 def eth_ucy_ablation(results: Path) -> str:
     """simmf, w/o A, w/o T and scept on zara1 and eth, the same data, 250 steps and seeds 0-2 (joint modes): simmf
     and scept from ``results/diagnostics/eth_ucy_seeds.json``, the ablations from ``eth_ucy_ablation.json``; each
@@ -284,20 +298,22 @@ SIMMF_FULL = Path("diagnostics") / "eth_ucy_simmf_full.json"
 
 def eth_ucy_simmf_full(results: Path) -> str:
     """simmf (and w/o T) trained with the calibration's full budget (the ``eth_ucy`` train preset, one seed per
-    split; ``results/diagnostics/eth_ucy_simmf_full.json``) next to our scept preset's calibration run
-    (``results/eth_ucy.json``) and the original ScePT; then both learning curves at the steps both kept."""
+    split; ``results/diagnostics/eth_ucy_simmf_full.json``, before the policy wiring) next to our scept preset's
+    calibration run of the same wiring (:data:`BEFORE_WIRING`) and the original ScePT; then both learning curves at
+    the steps both kept."""
     path = results / SIMMF_FULL
     recs = read_records(path) if path.is_file() else []
     if not [r for r in recs if r.method == "simmf"]:
         return "- Not run yet."
-    scept = read_records(results / "eth_ucy.json")
+    scept = read_records(results / BEFORE_WIRING)
     head = ["split", "model", "modes", "steps", "N = 1 minADE / minFDE", "N = 5", "N = 20", "train wall (min)",
             "threads"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     curve = ["| split | step | `simmf` N = 20 minADE / minFDE | `scept` N = 20 |", "|---|---|---|---|"]
     for split, orig in SCEPT_ORIGINAL_ETH_UCY.items():
         arms = [(f"`{m}`", [r for r in recs if not r.curve and r.method == m]) for m in ("simmf", "wo_T")]
-        arms.append(("`scept` preset (calibration run)", [r for r in scept if not r.curve and r.method == "scept"]))
+        arms.append(("`scept` preset before the policy wiring (calibration run)",
+                     [r for r in scept if not r.curve and r.method == "scept"]))
         for label, arm in arms:
             for modes in ("joint", "per_agent"):
                 where: dict[str, object] = {"split": split, "modes": modes}
@@ -607,6 +623,8 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_simmf_kl_step_mean": eth_ucy_simmf_kl_step_mean,
     "eth_ucy_simmf_full": eth_ucy_simmf_full,
     "eth_ucy_ablation": eth_ucy_ablation,
+    "eth_ucy_policy_wiring": eth_ucy_policy_wiring,
+    "eth_ucy_seeds_wiring": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_wiring.json"),
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
     "eth_ucy_seeds_agglomerate": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_agglomerate.json"),

@@ -43,6 +43,20 @@ def test_overrides_nested_and_dotted_and_eth_time_base() -> None:
     assert ped.type_codes == (1,)
 
 
+def test_eth_ucy_preset_wires_the_policy_as_scept_for_every_variant() -> None:
+    """The ``eth_ucy`` train preset gives every variant ScePT's pedestrian policy wiring; the driving presets keep
+    the default (their checkpoints and results predate the switches)."""
+    from simmf.training.config import load_train_config
+
+    for variant in ("simmf", "scept", "wo_A", "wo_T"):
+        cfg = load_train_config("eth_ucy", [f"model={variant}"]).model_config()
+        assert cfg.policy.guide and not cfg.policy.static_context and cfg.policy.guide_h0_latent
+        assert cfg.policy.hidden == 32 and cfg.latent.num_categories == 6
+    for name in ("simmf", "scept"):
+        drive = load_model_config(name).policy
+        assert drive.static_context and not drive.guide_h0_latent
+
+
 def test_dict_and_json_round_trip() -> None:
     import json
 

@@ -1,6 +1,7 @@
 # ETH/UCY leave-one-out (pedestrians only, no map): dt 0.4 s, 8 observed / 12 predicted frames, with
 # ScePT's pedestrian configuration (config/clique_ped_config.json of NVlabs/ScePT) for every variant:
-# K = 6, cliques of up to 5 within 4 m over a 13-step propagation, 5 + 5 training modes, CVaR level
+# K = 6, cliques of up to 5 within 4 m over a 13-step propagation, 5 + 5 training modes, its policy wiring
+# (obs LSTM without the history encoding, guide started from [x, z]), CVaR level
 # 0.05 -> 0.5, KL weight 0 -> 100, reference weight 1 -> 0.1, collision weight 1 -> 2 (slope 3),
 # Adam 1.5e-3 decayed 0.9999 per iteration, gradient values clipped at 1, batches of 256 cliques.
 # The budget is a number of optimisation steps (never a wall-clock cap): ScePT's 7 epochs of
@@ -18,7 +19,10 @@ model_overrides:
     train_modes: 5
     train_random_modes: 5
     step_s: 1.6             # simmf: 3 latent steps over the 4.8 s horizon
-  policy: {hidden: 32}      # ScePT's pedestrian obs-LSTM width
+  # ScePT's pedestrian obs-LSTM width, and its policy wiring: the obs LSTM reads no history encoding and starts
+  # from the current state (the history reaches the rollout through the guide's waypoints), the guide starts
+  # from [x, z] (see the README's calibration section)
+  policy: {hidden: 32, static_context: false, guide_h0_latent: true}
   loss:
     cvar_gamma: {kind: sigmoid, start: 0.05, end: 0.5, center: 3000.0, width: 1000.0}
     reference: {kind: exponential, start: 1.0, end: 0.1, rate: 0.997}
