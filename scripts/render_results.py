@@ -251,14 +251,16 @@ def eth_ucy_policy_wiring(results: Path) -> str:
                           splits=("zara1", "eth"))
 
 
-def eth_ucy_ablation(results: Path) -> str:
+def eth_ucy_ablation(results: Path, seeds_name: str = "eth_ucy_seeds.json",
+                     ablation_name: str = "eth_ucy_ablation.json") -> str:
     """simmf, w/o A, w/o T and scept on zara1 and eth, the same data, 250 steps and seeds 0-2 (joint modes): simmf
-    and scept from ``results/diagnostics/eth_ucy_seeds.json``, the ablations from ``eth_ucy_ablation.json``; each
-    other variant compared with simmf (better only beyond the combined std)."""
-    seeds = [r for r in read_records(results / "diagnostics" / "eth_ucy_seeds.json") if r.modes == "joint"
-             and not r.curve]
-    abl = [r for r in read_records(results / "diagnostics" / "eth_ucy_ablation.json") if r.modes == "joint"
-           and not r.curve]
+    and scept from ``results/diagnostics/<seeds_name>``, the ablations from ``<ablation_name>`` (may be the same
+    file); each other variant compared with simmf (better only beyond the combined std)."""
+    def joint(name: str) -> list[Record]:
+        path = results / "diagnostics" / name
+        return [r for r in read_records(path) if r.modes == "joint" and not r.curve] if path.is_file() else []
+
+    seeds, abl = joint(seeds_name), joint(ablation_name)
     if not abl:
         return "- Not run yet."
     feats = {"simmf": ("yes", "per 1.6 s"), "wo_A": ("no", "per 1.6 s"), "wo_T": ("yes", "one per horizon"),
@@ -624,7 +626,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_simmf_full": eth_ucy_simmf_full,
     "eth_ucy_ablation": eth_ucy_ablation,
     "eth_ucy_policy_wiring": eth_ucy_policy_wiring,
-    "eth_ucy_seeds_wiring": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_wiring.json"),
+    "eth_ucy_ablation_wiring": lambda r: eth_ucy_ablation(r, "eth_ucy_seeds_wiring.json", "eth_ucy_seeds_wiring.json"),
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
     "eth_ucy_seeds_agglomerate": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_agglomerate.json"),
