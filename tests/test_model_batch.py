@@ -15,22 +15,29 @@ from test_model_builders import C, P, V, make_scene, mixed_scene, tiny_config
 CFG = tiny_config()
 
 
-def test_histories_and_futures_in_agent_frame() -> None:
+@pytest.mark.parametrize("world_axes", [False, True])
+def test_histories_and_futures_in_agent_frame(world_axes: bool) -> None:
+    """Every agent's frame is its position and heading at ``t``; with ``encoder.pedestrian_world_axes``
+    (ScePT's translation-only pedestrian states) a pedestrian's frame keeps the world's axes."""
     sc, lab = mixed_scene()
     t = 7
-    b = build_clique_batch(sc, t, lab, CFG)
-    h, horizon = CFG.time.history_frames, CFG.time.horizon_steps
+    cfg = CFG.replace({"encoder.pedestrian_world_axes": world_axes})
+    b = build_clique_batch(sc, t, lab, cfg)
+    h, horizon = cfg.time.history_frames, cfg.time.horizon_steps
+    assert world_axes == bool((b.heading0[b.types == P] == 0).all())
     for a in range(b.num_agents):
         i = int(b.scene_agent[a])
-        o, th = sc.states[i, t, :2], float(sc.states[i, t, 2])
+        ped_world = world_axes and int(sc.types[i]) == P
+        o, th = sc.states[i, t, :2], 0.0 if ped_world else float(sc.states[i, t, 2])
         frames = np.arange(t - h + 1, t + 1)
         pts = world_to_agent(sc.states[i, frames, :2], o, th)
         np.testing.assert_allclose(b.hist[a, :, :2].numpy(), pts, atol=1e-4)
         np.testing.assert_allclose(b.hist[a, :, 2].numpy(), wrap_angle(sc.states[i, frames, 2] - th), atol=1e-5)
         fut = world_to_agent(sc.states[i, t + 1:t + 1 + horizon, :2], o, th)
         np.testing.assert_allclose(b.fut[a, :, :2].numpy(), fut, atol=1e-4)
-        # current frame: origin, heading 0, speed preserved
-        assert np.allclose(b.hist[a, -1, :3].numpy(), 0.0, atol=1e-5)
+        # current frame: origin, heading 0 (the world heading in world axes), speed preserved
+        assert np.allclose(b.hist[a, -1, :2].numpy(), 0.0, atol=1e-5)
+        assert np.isclose(float(b.hist[a, -1, 2]), wrap_angle(sc.states[i, t, 2] - th), atol=1e-5)
         speed = float(torch.hypot(b.hist[a, -1, 3], b.hist[a, -1, 4]))
         assert np.isclose(speed, float(np.hypot(*sc.states[i, t, 3:5])), atol=1e-4)
         np.testing.assert_allclose(b.pos0[a].numpy() + b.anchor[0].numpy(), o, atol=1e-4)
@@ -71,10 +78,11 @@ def test_partial_history_is_a_valid_suffix() -> None:
     assert e.numel() == 1 and int(b.edge_len[e]) == 3
 
 
-def test_edges_match_a_plain_loop() -> None:
+@pytest.mark.parametrize("world_axes", [False, True])
+def test_edges_match_a_plain_loop(world_axes: bool) -> None:
     sc, lab = mixed_scene()
     t = 9
-    b = build_clique_batch(sc, t, lab, CFG)
+    b = build_clique_batch(sc, t, lab, CFG.replace({"encoder.pedestrian_world_axes": world_axes}))
     h = CFG.time.history_frames
     got = {(int(b.scene_agent[d]), int(s_)) for d, s_ in zip(b.edge_dst, b.edge_src, strict=True) if s_ >= 0}
     want = {(i, j) for i in range(sc.num_agents) for j in range(sc.num_agents)
@@ -85,8 +93,9 @@ def test_edges_match_a_plain_loop() -> None:
         j = int(b.scene_agent[b.edge_src[e]])
         for k, f in enumerate(range(t - h + 1, t + 1)):
             si, sj = sc.states[i, f], sc.states[j, f]
-            rel = world_to_agent(sj[None, :2], si[:2], si[2])[0]
-            dv = world_to_agent((sj[3:5] - si[3:5])[None], np.zeros(2), si[2])[0]
+            axes = 0.0 if world_axes and int(sc.types[i]) == P else si[2]  # dst's axes at that step
+            rel = world_to_agent(sj[None, :2], si[:2], axes)[0]
+            dv = world_to_agent((sj[3:5] - si[3:5])[None], np.zeros(2), axes)[0]
             want_f = [rel[0], rel[1], dv[0], dv[1], np.cos(sj[2] - si[2]), np.sin(sj[2] - si[2]), np.hypot(*rel),
                       *sc.sizes[j]]
             np.testing.assert_allclose(b.edge_hist[e, k].numpy(), want_f, atol=1e-4)

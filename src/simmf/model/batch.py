@@ -289,9 +289,10 @@ class _Edges:
 
 
 def _edges(scene: Scene, labels: NDArray[np.int64], agents: NDArray[np.int64], st: NDArray[np.float64],
-           va: NDArray[np.bool_], hist_frames: NDArray[np.int64]) -> _Edges:
+           va: NDArray[np.bool_], hist_frames: NDArray[np.int64], world_axes: NDArray[np.bool_]) -> _Edges:
     """Every ordered pair of clique mates (same label) with ``dst`` in the batch, with the history of ``src``
-    relative to ``dst`` in ``dst``'s frame (``st`` / ``va``: the batch agents' world history window)."""
+    relative to ``dst`` in ``dst``'s frame (``st`` / ``va``: the batch agents' world history window; the axes of
+    ``dst``'s heading at each step, or the world's where ``world_axes [A]`` is set)."""
     h = hist_frames.size
     na = agents.size
     batch_of = np.full(scene.num_agents, -1, dtype=np.int64)
@@ -322,8 +323,9 @@ def _edges(scene: Scene, labels: NDArray[np.int64], agents: NDArray[np.int64], s
         both = vd & vs
         edge_len = _trailing_run(both)
         emask = _suffix_mask(edge_len, h)
-        r = to_frame_vectors(ss[..., :2] - sd[..., :2], sd[..., 2])
-        dv = to_frame_vectors(ss[..., 3:5] - sd[..., 3:5], sd[..., 2])
+        axes = np.where(world_axes[e_dst][:, None], 0.0, sd[..., 2])
+        r = to_frame_vectors(ss[..., :2] - sd[..., :2], axes)
+        dv = to_frame_vectors(ss[..., 3:5] - sd[..., 3:5], axes)
         dth = ss[..., 2] - sd[..., 2]
         rx, ry = r[..., 0], r[..., 1]
         sz = scene.sizes[e_src_scene].astype(np.float64)
@@ -387,7 +389,9 @@ def _build_one(
     na = agents.size
     h, horizon = config.time.history_frames, config.time.horizon_steps
     origin = pos_t[agents]
-    head0 = scene.states[agents, t, 2].astype(np.float64)
+    # ScePT's PED_rel_state (encoder.pedestrian_world_axes): pedestrians' frames translated, not rotated
+    world_axes = (scene.types[agents] == AgentType.PEDESTRIAN) & config.encoder.pedestrian_world_axes
+    head0 = np.where(world_axes, 0.0, scene.states[agents, t, 2].astype(np.float64))
     anchor = origin[:nt].mean(axis=0) if nt else (origin.mean(axis=0) if na else np.zeros(2))
 
     # node histories / futures in each agent's frame at t
@@ -400,7 +404,7 @@ def _build_one(
     fut = np.where(fva[..., None], _to_frame(fst, origin, head0), 0.0)
 
     clab, members, agent_clique, agent_slot = _clique_layout(labels, agents[:nt], tgt_labels, na)
-    e = _edges(scene, labels, agents, st, va, hist_frames)
+    e = _edges(scene, labels, agents, st, va, hist_frames, world_axes)
     a_dst, a_src = _attention_pairs(origin, nt, config)
     maps, map_present = _rasters(scene, agents, origin, head0, config)
 

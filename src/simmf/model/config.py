@@ -87,7 +87,11 @@ class MapConfig:
 @dataclasses.dataclass(frozen=True)
 class EncoderConfig:
     """Local encoders: node-history LSTM width, edge-history LSTM width (one LSTM per ordered type
-    pair), map CNN conv widths and output width, posterior future encoder width, dropout."""
+    pair), map CNN conv widths and output width, posterior future encoder width, dropout.
+
+    ``pedestrian_world_axes`` (ScePT's ``PED_rel_state``): a pedestrian's agent frame is its position at the
+    current step with the world's axes (heading 0), not rotated to its heading; every input, output and
+    rollout of that agent is then in world-aligned axes. Other types keep heading-aligned frames."""
 
     node_hidden: int = 32
     edge_hidden: int = 32
@@ -97,6 +101,7 @@ class EncoderConfig:
     dropout: float = 0.1
     position_scale_m: float = 10.0
     velocity_scale_mps: float = 5.0
+    pedestrian_world_axes: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
