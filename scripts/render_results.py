@@ -42,6 +42,8 @@ BEFORE_WIRING = Path("diagnostics") / "eth_ucy_cal_before_wiring.json"
 #: first), each (results file, row label): drawn under the current one (``results/eth_ucy.json``) in
 #: :func:`eth_ucy_calibration`; a missing file or split is skipped.
 CALIBRATION_OTHERS: tuple[tuple[Path, str], ...] = (
+    (Path("diagnostics") / "eth_ucy_cal_ped_world_axes.json",
+     "the preset with `encoder.pedestrian_world_axes=true` (ScePT's pedestrian frame; probe, one seed)"),
     (BEFORE_WIRING, "`scept` preset before the policy wiring (its policy reads the history encoding)"),
     (Path("diagnostics") / "eth_ucy_cal_init10.json",
      "the preset before the policy wiring, with `latent.potential_init_scale=10` (probe)"),
@@ -248,6 +250,15 @@ def eth_ucy_policy_wiring(results: Path) -> str:
     ``policy.guide_h0_latent=true``; the scept arm of ``results/diagnostics/eth_ucy_seeds_wiring.json``)."""
     return _compare_files(results, ("policy sees the history encoding (ours)", "eth_ucy_seeds.json"),
                           ("ScePT's wiring: history only through the guide", "eth_ucy_seeds_wiring.json"),
+                          splits=("zara1", "eth"))
+
+
+def eth_ucy_ped_world_axes(results: Path) -> str:
+    """The scept preset (with ScePT's policy wiring), 250 steps on zara1 and eth, 3 seeds: heading-aligned
+    pedestrian frames (the scept arm of ``results/diagnostics/eth_ucy_seeds_wiring.json``) against ScePT's
+    world-axis ones (``encoder.pedestrian_world_axes``; ``results/diagnostics/eth_ucy_ped_world_axes.json``)."""
+    return _compare_files(results, ("heading-aligned pedestrian frames (ours)", "eth_ucy_seeds_wiring.json"),
+                          ("world axes, translation only (ScePT's)", "eth_ucy_ped_world_axes.json"),
                           splits=("zara1", "eth"))
 
 
@@ -626,6 +637,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_simmf_full": eth_ucy_simmf_full,
     "eth_ucy_ablation": eth_ucy_ablation,
     "eth_ucy_policy_wiring": eth_ucy_policy_wiring,
+    "eth_ucy_ped_world_axes": eth_ucy_ped_world_axes,
     "eth_ucy_ablation_wiring": lambda r: eth_ucy_ablation(r, "eth_ucy_seeds_wiring.json", "eth_ucy_seeds_wiring.json"),
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
