@@ -43,7 +43,7 @@ BEFORE_WIRING = Path("diagnostics") / "eth_ucy_cal_before_wiring.json"
 #: :func:`eth_ucy_calibration`; a missing file or split is skipped.
 CALIBRATION_OTHERS: tuple[tuple[Path, str], ...] = (
     (Path("diagnostics") / "eth_ucy_cal_ped_world_axes.json",
-     "the preset with `encoder.pedestrian_world_axes=true` (ScePT's pedestrian frame; probe, one seed)"),
+     "the preset with `encoder.pedestrian_world_axes=true` (ScePT's pedestrian frame; probe)"),
     (BEFORE_WIRING, "`scept` preset before the policy wiring (its policy reads the history encoding)"),
     (Path("diagnostics") / "eth_ucy_cal_init10.json",
      "the preset before the policy wiring, with `latent.potential_init_scale=10` (probe)"),
