@@ -13,6 +13,7 @@ from torch import Tensor
 
 from simmf.model import SIMMF, build_clique_batch
 from simmf.model import losses as L
+from simmf.model.latent import enumerate_log_potentials
 from test_model_builders import mixed_scene, tiny_config
 
 
@@ -91,6 +92,63 @@ def test_tracking_loss_is_zero_exactly_when_the_rollout_follows_the_guide() -> N
     assert float(L.tracking_loss(off, ref, valid)) == pytest.approx(5.0 / 5 / 4 / 3)
     valid[0, 1] = False  # an invalid mode does not count
     assert float(L.tracking_loss(off, ref, valid)) == 0.0
+
+
+def test_scept_tracking_is_the_per_type_norm_over_agents_of_each_read_gap() -> None:
+    """ScePT's policy adds ||rollout_s - guide_s||_F over the type's agents / N_type for every step it reads
+    (all but the last); a brute-force sum over agents, steps and types."""
+    rng = np.random.default_rng(2)
+    traj = torch.tensor(rng.normal(size=(5, 4, 2)))
+    ref = torch.tensor(rng.normal(size=(5, 4, 2)))
+    types = torch.tensor([0, 1, 0, 0, 1])
+    assert float(L.scept_tracking_loss(ref.clone(), ref, types)) == 0.0
+    want = 0.0
+    for ty in (0, 1):
+        rows = [a for a in range(5) if int(types[a]) == ty]
+        for s in range(3):  # the last step's gap is never read
+            sq = sum(float(((traj[a, s] - ref[a, s]) ** 2).sum()) for a in rows)
+            want += sq ** 0.5 / len(rows)
+    assert float(L.scept_tracking_loss(traj, ref, types)) == pytest.approx(want, rel=1e-12)
+    moved = traj.clone()
+    moved[:, -1] += 10.0
+    assert float(L.scept_tracking_loss(moved, ref, types)) == pytest.approx(want, rel=1e-12)
+
+
+def test_scept_tracking_form_takes_the_last_decoded_column_only() -> None:
+    m = SIMMF(tiny_config("scept", **{"loss.tracking_form": "scept"})).eval()  # eval: no dropout draws
+    b = _batch(m)
+    la = m.config.latent
+    torch.manual_seed(0)
+    x, e = m.encode(b)  # type: ignore[arg-type]
+    dec = m._decode(b, x, e, la.train_modes, la.train_random_modes, train=True)  # type: ignore[arg-type]
+    assert dec.ref is not None and dec.traj.shape[1] >= 2
+    types = m.type_index[b.types[dec.targets]]  # type: ignore[attr-defined]
+    want = L.scept_tracking_loss(dec.traj[:, -1, :, :2], dec.ref[:, -1], types)
+    torch.manual_seed(0)
+    out = m.loss(b)  # type: ignore[arg-type]
+    assert float(want.detach()) > 0
+    torch.testing.assert_close(out["tracking"], want)
+    other = L.scept_tracking_loss(dec.traj[:, 0, :, :2], dec.ref[:, 0], types)
+    assert abs(float(other.detach()) - float(want.detach())) > 1e-6  # another column would give another value
+
+
+def test_log_potential_clamp_floors_the_unnormalised_joint_table() -> None:
+    """With ``latent.log_potential_clamp`` the joint tables are log_softmax(max(table, floor)): no joint
+    assignment falls below floor - logsumexp, and with a floor above every entry the table is uniform."""
+    torch.manual_seed(0)
+    node = torch.randn(3, 1, 2, 4) * 20
+    edge = torch.randn(3, 1, 2, 2, 4, 4) * 20
+    raw = torch.log_softmax(enumerate_log_potentials(node, edge), -1)
+    outs = {}
+    for floor in (None, -9.0, 1e6):
+        m = SIMMF(tiny_config("scept", **{"latent.log_potential_clamp": floor}))
+        lp, _, _, _ = m._group_tables(torch.arange(3), 2, True, (node, edge), None, None, torch.zeros(3, 2))
+        outs[floor] = lp
+    torch.testing.assert_close(outs[None], raw)
+    table = enumerate_log_potentials(node, edge)
+    torch.testing.assert_close(outs[-9.0], torch.log_softmax(table.clamp(min=-9.0), -1))
+    assert float((outs[-9.0] - raw).abs().max()) > 1e-3  # the floor binds on these tables
+    torch.testing.assert_close(outs[1e6], torch.full_like(raw, -np.log(16)))
 
 
 def test_frobenius_norm_is_the_masked_error_norm() -> None:

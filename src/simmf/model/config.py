@@ -147,6 +147,10 @@ class LatentConfig:
     ``potential_frozen_middle``: the potential MLPs' hidden-to-hidden layers keep their random initial
     weights and are never trained, as in ScePT, whose ``simplelinear`` keeps its middle layers in a plain
     list (unregistered); with ``potential_hidden: [64, 64]`` that is the 64 -> 64 layer of each MLP.
+
+    ``log_potential_clamp`` (nats; ``None``: off): the unnormalised joint log-potential table of each latent step
+    is clamped from below at this value before it is normalised, as ScePT does (``log_pi_clamp``: -9 for
+    pedestrians, -10 for nuScenes); entries below it then get no gradient and keep a floor of probability.
     """
 
     num_categories: int = 4
@@ -169,6 +173,7 @@ class LatentConfig:
     free_bits_nats: float = 0.0
     potential_init_scale: float = 1.0
     potential_frozen_middle: bool = False
+    log_potential_clamp: float | None = None
 
 
 def _default_limits() -> dict[str, tuple[float, float]]:
@@ -262,7 +267,12 @@ class LossConfig:
     what makes each agent's latent categories specialise). ``matching_norm``: ``"ade"`` (mean L2 over valid steps, m) or
     ScePT's ``"frobenius"`` (``||error||_F`` over steps and x/y). With the policy's guide on, each mode's
     loss adds ``reference(step) * ||guide - future||`` and the total adds ``tracking_weight`` times the mean
-    distance between the rollout and its guide (m).
+    distance between the rollout and its guide (m). ``tracking_form``: ``"mean"`` (ours) averages that distance over
+    the policy steps, the valid decoded modes and the agents; ScePT's ``"scept"`` takes the last decoded hypothesis
+    column only (its decoder overwrites the term mode by mode; a clique with fewer valid modes pads that column
+    with its first pick, where ScePT's padding decodes category 0) and, per agent type and policy step, the norm of
+    the rollout-minus-guide positions over all the type's agents (Frobenius over agents and x/y) divided by their
+    number, summed over the steps whose gap the policy reads (all but the last).
 
     ``ranking_weight`` (not in ScePT; 0 turns it off) adds the cross-entropy of the prior's and the
     posterior's distributions over the decoded joint modes towards each clique's lowest-loss mode
@@ -295,6 +305,7 @@ class LossConfig:
         default_factory=lambda: ScheduleConfig("exponential", start=0.3, end=0.2, rate=0.997)
     )
     tracking_weight: float = 1.0
+    tracking_form: str = "mean"
     ranking_weight: float = 0.0
 
 
@@ -420,6 +431,8 @@ def validate(cfg: ModelConfig) -> None:
              f"must be 'mean' or 'sum', got {la.kl_step_reduction!r}")
     _require(la.free_bits_nats >= 0, "latent.free_bits_nats", "must be >= 0 nats")
     _require(la.potential_init_scale > 0, "latent.potential_init_scale", "must be > 0")
+    _require(la.log_potential_clamp is None or math.isfinite(la.log_potential_clamp), "latent.log_potential_clamp",
+             f"must be a finite number of nats or null, got {la.log_potential_clamp}")
     p = cfg.policy
     _require(p.hidden >= 1 and p.interaction_hidden >= 1, "policy.hidden", "must be >= 1")
     _require(p.guide_hidden >= 1, "policy.guide_hidden", "must be >= 1")
@@ -451,6 +464,8 @@ def validate(cfg: ModelConfig) -> None:
     _require(lo.matching_norm in ("ade", "frobenius"), "loss.matching_norm",
              f"must be 'ade' or 'frobenius', got {lo.matching_norm!r}")
     _require(lo.tracking_weight >= 0, "loss.tracking_weight", "must be >= 0")
+    _require(lo.tracking_form in ("mean", "scept"), "loss.tracking_form",
+             f"must be 'mean' or 'scept', got {lo.tracking_form!r}")
 
 
 # --------------------------------------------------------------------------------------------- (de)serialisation

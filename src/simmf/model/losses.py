@@ -120,3 +120,16 @@ def tracking_loss(traj: Tensor, ref: Tensor, mode_valid: Tensor) -> Tensor:
     gap = torch.linalg.vector_norm(traj - ref, dim=-1).mean(-1)  # [A, B]
     vm = mode_valid.to(gap.dtype)
     return ((gap * vm).sum(-1) / vm.sum(-1).clamp(min=1)).mean() if gap.numel() else gap.new_zeros(())
+
+
+def scept_tracking_loss(traj: Tensor, ref: Tensor, type_id: Tensor) -> Tensor:
+    """ScePT's tracking term for one decoded hypothesis: ``traj [A, T, 2]`` rollout positions, ``ref [A, T, 2]``
+    guide waypoints (agent frames, m), ``type_id [A]`` agent types. Per type and policy step ``s < T - 1`` (the
+    gaps the policy reads before its next action), the norm of the gaps over all the type's agents and x/y,
+    divided by their number, summed over steps and types. Zero exactly when the rollout follows the guide."""
+    gap = (traj[:, :-1] - ref[:, :-1])  # [A, T-1, 2]
+    total = gap.new_zeros(())
+    for ty in torch.unique(type_id):
+        sel = type_id == ty
+        total = total + torch.linalg.vector_norm(gap[sel], dim=(0, 2)).sum() / sel.sum()
+    return total

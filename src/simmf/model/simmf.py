@@ -677,11 +677,16 @@ class SIMMF(nn.Module):
         if tables_q is not None:
             node_q, edge_q = tables_q[0][gidx, :, :n], tables_q[1][gidx, :, :n, :n]
         lq: Tensor | None = None
+        floor = cfg.log_potential_clamp  # ScePT's log_pi_clamp on the unnormalised tables (None: off)
+
+        def clamped(table: Tensor) -> Tensor:
+            return table if floor is None else table.clamp(min=floor)
+
         if exact:
-            lp = torch.log_softmax(enumerate_log_potentials(node_p, edge_p), -1)  # [G, M, Q]
+            lp = torch.log_softmax(clamped(enumerate_log_potentials(node_p, edge_p)), -1)  # [G, M, Q]
             cand = None
             if node_q is not None and edge_q is not None:
-                lq = torch.log_softmax(enumerate_log_potentials(node_q, edge_q), -1)
+                lq = torch.log_softmax(clamped(enumerate_log_potentials(node_q, edge_q)), -1)
         else:
             mask = (members[gidx, :n] >= 0)[:, None].expand(-1, m, -1).reshape(g * m, n)
             fp, ep = node_p.reshape(g * m, n, k), edge_p.reshape(g * m, n, n, k, k)
@@ -691,11 +696,11 @@ class SIMMF(nn.Module):
                 z = torch.cat([gibbs_sample(fq, eq, mask, chains, cfg.gibbs_sweeps, self.generator),
                                gibbs_sample(fp, ep, mask, max(1, chains // 2), cfg.gibbs_sweeps, self.generator)], 1)
                 keep = first_occurrence(z)
-                lq = restricted_log_probs(score_assignments(fq, eq, z), keep).reshape(g, m, -1)
+                lq = restricted_log_probs(clamped(score_assignments(fq, eq, z)), keep).reshape(g, m, -1)
             else:
                 z = gibbs_sample(fp, ep, mask, chains, cfg.gibbs_sweeps, self.generator)
                 keep = first_occurrence(z)
-            lp = restricted_log_probs(score_assignments(fp, ep, z), keep).reshape(g, m, -1)
+            lp = restricted_log_probs(clamped(score_assignments(fp, ep, z)), keep).reshape(g, m, -1)
             cand = z.reshape(g, m, -1, n)
         kl = lp.new_zeros(g)
         if lq is not None and score_q is not None:
@@ -754,7 +759,9 @@ class SIMMF(nn.Module):
             wta = torch.where(torch.isfinite(best_c), best_c, torch.zeros_like(best_c)).sum() / n_fut
             matching = (1.0 - lc.wta_weight) * matching + lc.wta_weight * wta
         tracking = ade.new_zeros(())
-        if dec.ref is not None:  # the rollout should follow its guide
+        if dec.ref is not None and lc.tracking_form == "scept":  # ScePT's: the last decoded column, per type
+            tracking = L.scept_tracking_loss(dec.traj[:, -1, :, :2], dec.ref[:, -1], self.type_index[batch.types[t]])
+        elif dec.ref is not None:  # the rollout should follow its guide
             tracking = L.tracking_loss(dec.traj[..., :2], dec.ref, dec.valid[dec.clique_of])
         heading = ade.new_zeros(())
         if lc.heading_weight > 0:
