@@ -262,6 +262,25 @@ def eth_ucy_ped_world_axes(results: Path) -> str:
                           splits=("zara1", "eth"))
 
 
+def eth_ucy_tracking_form(results: Path) -> str:
+    """The scept preset (with ScePT's policy wiring), 250 steps on zara1 and eth, 3 seeds: our tracking term (mean
+    over all decoded modes; the scept arm of ``results/diagnostics/eth_ucy_seeds_wiring.json``) against ScePT's
+    (the last decoded column, per-type norm over agents: ``loss.tracking_form=scept``;
+    ``results/diagnostics/eth_ucy_tracking_form.json``)."""
+    return _compare_files(results, ("tracking averaged over all decoded modes (ours)", "eth_ucy_seeds_wiring.json"),
+                          ("tracking from the last decoded mode (ScePT's)", "eth_ucy_tracking_form.json"),
+                          splits=("zara1", "eth"))
+
+
+def eth_ucy_potential_clamp(results: Path) -> str:
+    """The scept preset (with ScePT's policy wiring), 250 steps on zara1 and eth, 3 seeds: normalised tables (the
+    scept arm of ``results/diagnostics/eth_ucy_seeds_wiring.json``) against ScePT's clamp of the unnormalised
+    tables at -9 (``latent.log_potential_clamp=-9``; ``results/diagnostics/eth_ucy_potential_clamp.json``)."""
+    return _compare_files(results, ("tables normalised as they are (ours)", "eth_ucy_seeds_wiring.json"),
+                          ("unnormalised tables clamped at -9 first (ScePT's)", "eth_ucy_potential_clamp.json"),
+                          splits=("zara1", "eth"))
+
+
 def eth_ucy_ablation(results: Path, seeds_name: str = "eth_ucy_seeds.json",
                      ablation_name: str = "eth_ucy_ablation.json") -> str:
     """simmf, w/o A, w/o T and scept on zara1 and eth, the same data, 250 steps and seeds 0-2 (joint modes): simmf
@@ -638,6 +657,8 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_ablation": eth_ucy_ablation,
     "eth_ucy_policy_wiring": eth_ucy_policy_wiring,
     "eth_ucy_ped_world_axes": eth_ucy_ped_world_axes,
+    "eth_ucy_tracking_form": eth_ucy_tracking_form,
+    "eth_ucy_potential_clamp": eth_ucy_potential_clamp,
     "eth_ucy_ablation_wiring": lambda r: eth_ucy_ablation(r, "eth_ucy_seeds_wiring.json", "eth_ucy_seeds_wiring.json"),
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,

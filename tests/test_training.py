@@ -317,7 +317,57 @@ def test_diagnose_latents_cli_on_a_small_trained_model(trained: Path, dataset: P
     assert 1.0 <= d["all"]["distinct_own_latents_top_n_mean"] <= 3.0  # --modes 3
     assert "taken by: prior" in r.output
     assert d["encoding_std_across_agents"] > 0 and d["encoding_abs_mean"] > 0
+    assert len(d["category_win_share"]) == len(d["category_mean_endpoint_m"]) == d["num_categories"]
+    assert sum(d["category_win_share"]) == pytest.approx(1.0) and min(d["category_win_share"]) >= 0
+    assert "serves best" in r.output
     assert (tmp_path / "modes.png").stat().st_size > 0
+
+
+def test_category_usage_matches_a_per_agent_loop(trained: Path, dataset: Path) -> None:
+    """The winner category (own first latent of the best of the top-N joint modes by final displacement) and
+    the per-category mean endpoint, against explicit loops over agents and modes."""
+    import numpy as np
+    import torch
+
+    from simmf.cliques.former import CliqueFormer
+    from simmf.evaluation.latents import _batch_numbers
+    from simmf.model import build_clique_batch
+    from simmf.sources.dataset_dir import DatasetDir
+    from simmf.training.checkpoint import load_checkpoint
+
+    model, tc = load_checkpoint(str(trained / "checkpoints" / "last.ckpt"))
+    model.eval()
+    ds = DatasetDir(dataset)
+    sid = ds.scene_ids("train")[0]
+    sc = ds.load("train", sid)
+    t = model.config.time.history_frames
+    batch = build_clique_batch(sc, t, CliqueFormer(tc.clique_config()).form(sc, t).clique_ids, model.config)
+    n, k = 3, model.config.latent.num_categories
+    torch.manual_seed(0)
+    with torch.no_grad():
+        got = _batch_numbers(model, batch, n)
+        torch.manual_seed(0)
+        x, e = model.encode(batch)
+        dec = model._decode(batch, x, e, n, 0, train=False)
+    order = torch.argsort(dec.score_p, dim=1, descending=True, stable=True)[:, :n]
+    end_sum, count = np.zeros((k, 2)), np.zeros(k)
+    for a in range(dec.targets.numel()):
+        c, slot = int(dec.clique_of[a]), int(dec.slot_of[a])
+        best, best_cat = float("inf"), -1
+        for j in order[c].tolist():
+            if not bool(torch.isfinite(dec.score_p[c, j])):
+                continue
+            cat = int(dec.zseq[c, j, 0, slot])
+            p = dec.traj[a, j, -1, :2]
+            end_sum[cat] += p.numpy()
+            count[cat] += 1
+            err = float(torch.linalg.vector_norm(p - batch.fut[dec.targets[a], -1, :2]))
+            if err < best:
+                best, best_cat = err, cat
+        want = best_cat if bool(batch.fut_mask[dec.targets[a], -1]) else -1
+        assert int(got["winner_category"][a]) == want
+    np.testing.assert_allclose(got["category_count"][0], count)
+    np.testing.assert_allclose(got["category_end_sum"][0], end_sum, rtol=1e-5, atol=1e-5)
 
 
 def test_shipped_demo_checkpoint_carries_modes(dataset: Path) -> None:

@@ -18,7 +18,11 @@ For every sampled (scene, timestep), with the model's own clique former:
   modes taken three ways: the ``N`` most probable by the prior (what prediction returns), ``N`` uniformly
   random ones, and the ``N`` most probable by the posterior (which sees the future); and the number of
   distinct own latent sequences among an agent's top-``N`` joint modes (a prior that is a constant bias
-  picks the same pattern for every clique, and each agent sees few of its own categories).
+  picks the same pattern for every clique, and each agent sees few of its own categories);
+* **what each category does** (first latent step): per own category ``k``, the share of agents whose best
+  of their top-``N`` joint modes (final displacement) has own first latent ``k`` (``1 / K`` each when every
+  category is as useful; a category that never wins is a dead mode), and the mean final position (m, agent
+  frame: x ahead, y left) over the agents' top-``N`` modes with that own first latent.
 
 Medians and means are reported per agent type. :func:`example_modes` returns one agent's modes for a
 picture (:func:`simmf.viz.predictions.plot_agent_modes`).
@@ -93,6 +97,12 @@ def _batch_numbers(model: SIMMF, batch: CliqueBatch, num_modes: int) -> dict[str
     own = dec.zseq[cl, :, :, sl]  # [A_t, B, S]: each agent's own latent sequence in every joint mode
     top_own = torch.gather(own, 1, order[cl][..., None].expand(-1, -1, own.shape[-1]))
     distinct = np.array([len({tuple(r) for r in top_own[i][ok_a[i]].tolist()}) for i in range(top_own.shape[0])])
+    first = top_own[..., 0]  # [A_t, N] own first-step category of each of the top-N joint modes
+    fde_top = torch.linalg.vector_norm(ends - end[:, None], dim=-1).masked_fill(~ok_a, float("inf"))  # [A_t, N]
+    winner = first.gather(1, fde_top.argmin(1, keepdim=True))[:, 0]
+    winner = torch.where(end_ok & ok_a.any(1), winner, torch.full_like(winner, -1))  # -1: nothing to score
+    onehot = torch.nn.functional.one_hot(first, k).to(ends.dtype) * ok_a[..., None]  # [A_t, N, K]
+    cat_end_sum = torch.einsum("ank,anc->kc", onehot, ends)  # [K, 2]
     return {
         "types": batch.types[dec.targets].cpu().numpy(),
         "fde_prior": best_of(dec, torch.isfinite(dec.score_p)),
@@ -103,6 +113,9 @@ def _batch_numbers(model: SIMMF, batch: CliqueBatch, num_modes: int) -> dict[str
         "spread": spread.cpu().numpy(),
         "flip_shift": own_flip.cpu().numpy(),
         "valid_modes": ok_a.sum(1).cpu().numpy(),
+        "winner_category": winner.cpu().numpy(),
+        "category_end_sum": cat_end_sum[None].cpu().numpy(),  # [1, K, 2] summed over this batch
+        "category_count": onehot.sum((0, 1))[None].cpu().numpy(),  # [1, K]
         "entropy": (dec.prior_entropy / sizes[:, None]).cpu().numpy(),  # [C, S] per agent
         "kl": train_dec.kl_steps.cpu().numpy(),  # [C, S]
         "clique_size": sizes.cpu().numpy(),
@@ -155,6 +168,9 @@ def diagnose_latents(model: SIMMF, ds: DatasetDir, split: str, clique_config: Cl
     by_type = {}
     for code in np.unique(cat["types"]).tolist():
         by_type[AgentType(int(code)).name] = summary(cat["types"] == code)
+    won = cat["winner_category"][cat["winner_category"] >= 0]
+    win_share = np.bincount(won, minlength=cfg.latent.num_categories) / max(won.size, 1)
+    cat_end = cat["category_end_sum"].sum(0) / np.maximum(cat["category_count"].sum(0), 1)[:, None]  # [K, 2] m
     out = {
         "num_categories": cfg.latent.num_categories, "ln_k": math.log(cfg.latent.num_categories),
         "latent_steps": cfg.num_latent_steps, "step_s": cfg.steps_per_latent * tm.dt,
@@ -163,6 +179,8 @@ def diagnose_latents(model: SIMMF, ds: DatasetDir, split: str, clique_config: Cl
         "prior_entropy_per_step": [float(v) for v in cat["entropy"].mean(0)],
         "kl_per_step": [float(v) for v in cat["kl"].mean(0)],
         "by_type": by_type, "all": summary(np.ones(cat["types"].size, dtype=bool)),
+        "category_win_share": [float(v) for v in win_share],
+        "category_mean_endpoint_m": [[float(c) for c in row] for row in cat_end],
         "encoding_std_across_agents": float(cat["encoding"].std(0).mean()),
         "encoding_abs_mean": float(np.abs(cat["encoding"]).mean()),
     }
@@ -191,7 +209,16 @@ def diagnostics_table(d: dict[str, Any]) -> str:
             f"{n} modes taken by: {ranked} (the prior ranks its modes only if it beats random). Distinct own "
             f"latent sequences among an agent's top-{n} joint modes: {a['distinct_own_latents_top_n_mean']:.2f}. "
             f"Encodings: std across agents {d['encoding_std_across_agents']:.4f}, mean |value| "
-            f"{d['encoding_abs_mean']:.4f}.")
+            f"{d['encoding_abs_mean']:.4f}.\n\n" + category_table(d))
+
+
+def category_table(d: dict[str, Any]) -> str:
+    """Markdown table of what each own first-step category does (:func:`diagnose_latents`)."""
+    lines = ["| own first latent | share of agents it serves best | mean final position (x ahead, y left; m) |",
+             "|---|---|---|"]
+    for c, (share, (x, y)) in enumerate(zip(d["category_win_share"], d["category_mean_endpoint_m"], strict=True)):
+        lines.append(f"| {c} | {share:.3f} | ({x:.2f}, {y:.2f}) |")
+    return "\n".join(lines)
 
 
 def example_modes(model: SIMMF, ds: DatasetDir, split: str, clique_config: CliqueConfig, num_modes: int = 5,
