@@ -4,7 +4,9 @@ The original ScePT ran 182 iterations of 256 cliques per epoch on zara1's traini
 epochs), which its recursive Louvain split gives only with python-louvain 0.16 (see
 :mod:`simmf.cliques.partition`). This counts our cliques the same way for the ``eth_ucy`` train preset's clique
 configuration with each split method: every training timestep ``t`` in ScePT's range ``[7, T - 12)`` (and in
-ours, ``[7, T - 2]``), the cliques of the agents present at ``t``.
+ours, ``[7, T - 2]``), the cliques of the agents present at ``t``. The ``scept`` clique preset (distance only) is what
+the ``scept`` variant trains on; the last row is the ``simmf`` clique preset under the same overrides (distance and
+direction; ETH/UCY has no map, so no barriers or lanes), what ``simmf``, ``wo_A`` and ``wo_T`` train on.
 
 Usage::
 
@@ -29,19 +31,21 @@ from simmf.training.config import load_train_config
 
 #: ScePT's training timesteps: ``t`` in ``[HISTORY, T - HORIZON)`` (``maximum_history_length``, ``prediction_horizon``).
 SCEPT_HISTORY, SCEPT_HORIZON = 7, 12
-METHODS = ("scept", "agglomerate")
+#: (clique preset, split method) rows.
+ROWS = (("scept", "scept"), ("scept", "agglomerate"), ("simmf", "scept"))
 
 
-def count(root: Path, scene: str, method: str) -> dict[str, object]:
-    """Cliques of the training split of ``scene`` with the eth_ucy clique preset and ``split_method=method``."""
+def count(root: Path, scene: str, method: str, preset: str = "scept") -> dict[str, object]:
+    """Cliques of the training split of ``scene`` with the clique ``preset`` under the eth_ucy clique overrides and
+    ``split_method=method``."""
     over = dict(load_train_config("eth_ucy").clique_overrides) | {"split_method": method}
     if method != "scept":
         over.pop("alpha_cap", None)
-    former = CliqueFormer(CliqueConfig.preset("scept", **over))
+    former = CliqueFormer(CliqueConfig.preset(preset, **over))
     src = EthUcySource(root, scene)
     sizes: collections.Counter[int] = collections.Counter()
     ours = scept_range = samples = 0
-    for key in tqdm(src.scene_keys("train"), desc=f"{scene} {method}"):
+    for key in tqdm(src.scene_keys("train"), desc=f"{scene} {preset} {method}"):
         sc = src.load_scene(key)
         for t in range(SCEPT_HISTORY, sc.num_timesteps - 1):
             fut = sc.valid[:, t + 1:t + 1 + SCEPT_HORIZON].any(axis=1)
@@ -58,7 +62,8 @@ def count(root: Path, scene: str, method: str) -> dict[str, object]:
                 scept_range += c.size
                 sizes.update(int(s) for s in c)
     agents = sum(k * v for k, v in sizes.items())
-    return {"split_method": method, "clique_overrides": over, "samples": samples, "cliques": ours,
+    return {"clique_preset": preset, "split_method": method, "clique_overrides": over, "samples": samples,
+            "cliques": ours,
             "cliques_scept_range": scept_range, "mean_size_scept_range": agents / max(scept_range, 1),
             "sizes_scept_range": {str(k): v for k, v in sorted(sizes.items())},
             "iterations_of_256_scept_range": scept_range / 256}
@@ -70,11 +75,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scene", default="zara1", help="leave-one-out test scene whose training split is counted")
     ap.add_argument("--out", type=Path, default=Path("results/diagnostics/eth_ucy_clique_counts.json"))
     a = ap.parse_args(argv)
-    rows = [count(a.root, a.scene, m) for m in METHODS]
-    print("| split method | training timesteps | cliques in ScePT's range | mean size | iterations of 256 |")
-    print("|---|---|---|---|---|")
+    rows = [count(a.root, a.scene, m, p) for p, m in ROWS]
+    print("| clique preset | split method | training timesteps | cliques in ScePT's range | mean size "
+          "| iterations of 256 |")
+    print("|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['split_method']} | {r['samples']:,} | {r['cliques_scept_range']:,} | "
+        print(f"| {r['clique_preset']} | {r['split_method']} | {r['samples']:,} | {r['cliques_scept_range']:,} | "
               f"{r['mean_size_scept_range']:.2f} | {r['iterations_of_256_scept_range']:.1f} |")
     a.out.parent.mkdir(parents=True, exist_ok=True)
     data = (json.dumps({"scene": a.scene, "counts": rows}, indent=1) + "\n").encode()

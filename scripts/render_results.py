@@ -62,10 +62,11 @@ def _pair(recs: list[Record], n: int, where: dict[str, object], digits: int = 3)
     return f"{fmt_mean_std(a, digits)} / {fmt_mean_std(f, digits)}"
 
 
-def _calibration_row(recs: list[Record], split: str, label: str, orig: dict[int, tuple[float, float]]) -> str | None:
-    """One row of :func:`eth_ucy_calibration`: the scept preset's joint-mode records of ``split`` in ``recs``
+def _calibration_row(recs: list[Record], split: str, label: str, orig: dict[int, tuple[float, float]],
+                     method: str = "scept") -> str | None:
+    """One row of :func:`eth_ucy_calibration`: the ``method`` preset's joint-mode records of ``split`` in ``recs``
     against the original ScePT's ``orig`` (None without records)."""
-    where: dict[str, object] = {"split": split, "method": "scept", "modes": "joint"}
+    where: dict[str, object] = {"split": split, "method": method, "modes": "joint"}
     r20 = _one(recs, metric="min_fde_20", **where)
     if r20 is None:
         return None
@@ -93,6 +94,36 @@ def eth_ucy_calibration(results: Path) -> str:
         if rows[0] is None:
             continue
         lines.extend(r for r in rows if r is not None)
+        lines.append("| " + " | ".join([
+            split, "original ScePT (NVlabs code, this machine type)",
+            *[f"{orig[n][0]:.3f} / {orig[n][1]:.3f}" for n in (1, 5, 20)],
+            f"{SCEPT_ORIGINAL_SCORED_AGENTS[split]:,}", "1274", "39", "~1.6 cores", "1.00, 1.00", "1.00, 1.00"]) + " |")
+    return "\n".join(lines)
+
+
+#: simmf at the calibration's full budget with the presets of now (ScePT's clique split and policy wiring).
+SIMMF_FULL_WIRING = Path("diagnostics") / "eth_ucy_simmf_full_wiring.json"
+
+
+def eth_ucy_simmf_full_wiring(results: Path) -> str:
+    """simmf at the full budget with the current ``eth_ucy`` preset (:data:`SIMMF_FULL_WIRING`), the scept preset's
+    calibration run (``results/eth_ucy.json``) and the original ScePT, in the calibration table's columns."""
+    path = results / SIMMF_FULL_WIRING
+    if not path.is_file():
+        return "- Not run yet."
+    simmf = [r for r in read_records(path) if not r.curve]
+    now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
+    head = ["split", "model", "N = 1 minADE / minFDE", "N = 5", "N = 20", "scored agents", "steps",
+            "train wall (min)", "threads", "model / original at N = 5 (ADE, FDE)", "at N = 20"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for split, orig in SCEPT_ORIGINAL_ETH_UCY.items():
+        row = _calibration_row(simmf, split, "`simmf` (ScePT's clique split and policy wiring)", orig, method="simmf")
+        if row is None:
+            continue
+        lines.append(row)
+        ref = _calibration_row(now, split, NOW_LABEL, orig)
+        if ref is not None:
+            lines.append(ref)
         lines.append("| " + " | ".join([
             split, "original ScePT (NVlabs code, this machine type)",
             *[f"{orig[n][0]:.3f} / {orig[n][1]:.3f}" for n in (1, 5, 20)],
@@ -408,10 +439,13 @@ def eth_ucy_clique_counts(results: Path) -> str:
     data = json.loads((results / "diagnostics" / "eth_ucy_clique_counts.json").read_text())
     lines = ["| clique split | training timesteps | cliques per epoch (ScePT's timesteps) | mean clique size | "
              "iterations of 256 |", "|---|---|---|---|---|"]
-    label = {"scept": "`split_method: scept` (ScePT's recursive Louvain, now in the `eth_ucy` preset)",
-             "agglomerate": "`split_method: agglomerate` (before)"}
+    label = {("scept", "scept"): "`split_method: scept` (ScePT's recursive Louvain, now in the `eth_ucy` preset)",
+             ("scept", "agglomerate"): "`split_method: agglomerate` (before)",
+             ("simmf", "scept"): "`split_method: scept` with the `simmf` clique preset (distance and direction: what "
+                                 "`simmf`, `wo_A` and `wo_T` train on)"}
     for r in data["counts"]:
-        lines.append(f"| {label.get(r['split_method'], r['split_method'])} | {r['samples']:,} | "
+        key = (r.get("clique_preset", "scept"), r["split_method"])
+        lines.append(f"| {label.get(key, ' / '.join(key))} | {r['samples']:,} | "
                      f"{r['cliques_scept_range']:,} | {r['mean_size_scept_range']:.2f} | "
                      f"{r['iterations_of_256_scept_range']:.1f} |")
     lines.append(f"| original ScePT ({data['scene']}, its run log: 1,274 iterations in 7 epochs) | | | | 182 |")
@@ -658,6 +692,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_policy_wiring": eth_ucy_policy_wiring,
     "eth_ucy_ped_world_axes": eth_ucy_ped_world_axes,
     "eth_ucy_tracking_form": eth_ucy_tracking_form,
+    "eth_ucy_simmf_full_wiring": eth_ucy_simmf_full_wiring,
     "eth_ucy_potential_clamp": eth_ucy_potential_clamp,
     "eth_ucy_ablation_wiring": lambda r: eth_ucy_ablation(r, "eth_ucy_seeds_wiring.json", "eth_ucy_seeds_wiring.json"),
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
