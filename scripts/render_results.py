@@ -452,6 +452,24 @@ def eth_ucy_clique_counts(results: Path) -> str:
     return "\n".join(lines)
 
 
+def eth_ucy_batch_sizes(results: Path) -> str:
+    """Samples per batch that ``data.cliques_per_batch: 256`` gives per split and variant, with every training sample
+    probed (now) and with the 64-sample probe seeded by the training seed (before; ``scripts/eth_ucy_batch_sizes.py``
+    -> ``results/diagnostics/eth_ucy_batch_sizes.json``)."""
+    path = results / "diagnostics" / "eth_ucy_batch_sizes.json"
+    if not path.is_file():
+        return "- Not run yet."
+    data = json.loads(path.read_text())
+    lines = ["| split | variant's cliques | training samples | mean cliques per sample | samples per batch now "
+             "(cliques) | before, training seeds 0 / 1 / 2 (cliques) |", "|---|---|---|---|---|---|"]
+    for r in data["rows"]:
+        m = r["mean_cliques_per_sample"]
+        before = " / ".join(f"{b} ({b * m:.0f})" for b in r["batch_samples_before_by_seed"])
+        lines.append(f"| {r['split']} | `{r['variant']}` | {r['samples']:,} | {m:.2f} | {r['batch_samples']} "
+                     f"({r['batch_samples'] * m:.0f}) | {before} |")
+    return "\n".join(lines)
+
+
 def eth_ucy_same_steps(results: Path) -> str:
     """Every model variant's kept checkpoints at the steps that more than one variant reached (joint modes,
     seed 0): a same-data, same-steps comparison (one seed, so a difference is not yet a claim)."""
@@ -678,6 +696,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "ablation_synthetic_notes": lambda r: dataset_notes(r, "ablation_synthetic"),
     "eth_ucy_calibration_notes": eth_ucy_calibration_notes,
     "eth_ucy_same_steps": eth_ucy_same_steps,
+    "eth_ucy_batch_sizes": eth_ucy_batch_sizes,
     "eth_ucy_clique_counts": eth_ucy_clique_counts,
     "eth_ucy_cvar_scope": eth_ucy_cvar_scope,
     "eth_ucy_ranking": eth_ucy_ranking,

@@ -428,3 +428,29 @@ def test_records_cli_collects_seeds_and_refuses_mismatches(tmp_path: Path) -> No
     other.write_text(json.dumps({"protocol": {**proto, "scored_agents": 8}, "results": {"simmf": {}}}))
     r = runner.invoke(app, ["records", files[0], str(other), "--results", str(out), "--benchmark", "demo"])
     assert r.exit_code != 0 and "other.json" in r.output and "differ" in r.output
+
+
+def test_cliques_per_batch_probes_every_sample_whatever_the_training_seed(dataset: Path) -> None:
+    """``data.cliques_per_batch``: the batch size is round(cliques / mean cliques per sample) over every training
+    sample (a brute-force count here), the same for every training seed; a seeded probe of fewer samples is
+    reproducible per probe seed."""
+    import numpy as np
+
+    from simmf.training.data import CliqueSampleDataset, samples_per_batch
+
+    tc = load_train_config("tiny", [f"data.root={dataset}", "data.cliques_per_batch=64"])
+    ds = CliqueSampleDataset(str(dataset), "train", tc.model_config(), tc.clique_config(), 2)
+    counts = []
+    for s in ds.index.samples:
+        ids = ds.cliques(ds.scene(s.scene_id), s.t)
+        counts.append(len(np.unique(ids[ids >= 0])))
+    want = max(1, round(64 / float(np.mean(counts))))
+    assert samples_per_batch(ds, 64) == want
+    assert samples_per_batch(ds, 64, probe=0, seed=5) == want  # probing everything ignores the seed
+    assert samples_per_batch(ds, 64, probe=len(ds) + 10) == want
+    assert samples_per_batch(ds, 64, probe=5, seed=1) == samples_per_batch(ds, 64, probe=5, seed=1)
+    cfgs = [load_train_config("tiny", [f"data.root={dataset}", "data.cliques_per_batch=64", f"trainer.seed={k}"])
+            for k in (0, 2)]
+    assert all(c.data.cliques_probe_samples == 0 and c.data.cliques_probe_seed == 0 for c in cfgs)
+    with pytest.raises(Exception, match="cliques_probe_samples"):
+        load_train_config("tiny", ["data.cliques_probe_samples=-1"])

@@ -34,8 +34,12 @@ class DataConfig:
     max_val_samples: int | None = 128
     batch_size: int = 8  # samples per batch
     # ScePT batches by cliques (256): when set, batch_size becomes round(cliques_per_batch / mean cliques per
-    # sample), the mean measured on up to 64 seeded training samples (logged in train_result / the run's config)
+    # sample) (logged in train_result), the mean measured on cliques_probe_samples training samples (0: all of
+    # them), drawn with cliques_probe_seed (null: the trainer seed, which until 2026-12-24 made the batch size
+    # depend on the training seed: 64 samples gave zara1 batches of 21, 20 and 30 samples for seeds 0-2)
     cliques_per_batch: int | None = None
+    cliques_probe_samples: int = 0
+    cliques_probe_seed: int | None = 0
     num_workers: int = 0
     scene_cache_size: int = 16  # scenes kept in memory per worker (larger datasets stream from disk)
     keep_built_samples: bool = False  # workers keep built batches across epochs (same batches, less CPU)
@@ -98,6 +102,7 @@ class TrainConfig:
              "set either grad_clip_norm or grad_clip_value, not both")
         need(self.data.cliques_per_batch is None or self.data.cliques_per_batch >= 1, "data.cliques_per_batch",
              "must be >= 1 (or null)")
+        need(self.data.cliques_probe_samples >= 0, "data.cliques_probe_samples", "must be >= 0 (0: every sample)")
         need(self.trainer.max_epochs >= 1 or self.trainer.max_steps > 0, "trainer.max_epochs", "must be >= 1")
         need(self.trainer.devices >= 1, "trainer.devices", "must be >= 1")
         need(self.trainer.max_time_s is None or self.trainer.max_time_s > 0, "trainer.max_time_s", "must be > 0")

@@ -121,12 +121,17 @@ class CliqueSampleDataset(Dataset[CliqueBatch]):
         return d
 
 
-def samples_per_batch(dataset: CliqueSampleDataset, cliques_per_batch: int, probe: int = 64, seed: int = 0) -> int:
+def samples_per_batch(dataset: CliqueSampleDataset, cliques_per_batch: int, probe: int = 0, seed: int = 0) -> int:
     """The batch size (samples) that holds ``cliques_per_batch`` cliques on average: the mean number of
-    cliques with a target agent, measured on up to ``probe`` seeded samples of ``dataset``."""
-    rng = np.random.default_rng(seed)
+    cliques with a target agent, measured on every sample of ``dataset`` (``probe = 0`` or ``>= len``) or on
+    ``probe`` samples drawn with ``seed``."""
     n = len(dataset)
-    pick = rng.choice(n, size=min(probe, n), replace=False)
+    if n == 0:
+        raise ValueError("samples_per_batch: the training dataset has no samples")
+    if probe <= 0 or probe >= n:
+        pick = np.arange(n)
+    else:
+        pick = np.random.default_rng(seed).choice(n, size=probe, replace=False)
     counts = []
     for i in pick.tolist():
         s = dataset.index.samples[i]

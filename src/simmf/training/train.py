@@ -65,7 +65,8 @@ def train(cfg: TrainConfig) -> TrainResult:
                                      d.scene_cache_size, cfg.trainer.seed)
     batch_size = d.batch_size
     if d.cliques_per_batch:
-        batch_size = samples_per_batch(train_ds, d.cliques_per_batch, seed=cfg.trainer.seed)
+        probe_seed = cfg.trainer.seed if d.cliques_probe_seed is None else d.cliques_probe_seed
+        batch_size = samples_per_batch(train_ds, d.cliques_per_batch, d.cliques_probe_samples, probe_seed)
     train_dl = make_loader(train_ds, batch_size, True, d.num_workers, cfg.trainer.seed)
     val_dl = make_loader(val_ds, batch_size, False, d.num_workers) if val_ds is not None else None
 
