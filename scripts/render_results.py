@@ -117,11 +117,16 @@ def eth_ucy_simmf_full_wiring(results: Path) -> str:
             "train wall (min)", "threads", "model / original at N = 5 (ADE, FDE)", "at N = 20"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for split, orig in SCEPT_ORIGINAL_ETH_UCY.items():
-        row = _calibration_row(simmf, split, "`simmf` (ScePT's clique split and policy wiring)", orig, method="simmf")
-        if row is None:
+        one = _one(simmf, split=split, method="simmf", modes="joint", metric="min_fde_20")
+        if one is None:
             continue
+        n = len(one.seeds)
+        label = f"`simmf` (ScePT's clique split and policy wiring), {n} seed{'s' * (n > 1)}"
+        row = _calibration_row(simmf, split, label, orig, method="simmf")
+        assert row is not None
         lines.append(row)
-        ref = _calibration_row(now, split, NOW_LABEL, orig)
+        ref_one = _one(now, split=split, method="scept", modes="joint", metric="min_fde_20")
+        ref = _calibration_row(now, split, f"{NOW_LABEL}, {len(ref_one.seeds) if ref_one else 0} seeds", orig)
         if ref is not None:
             lines.append(ref)
         lines.append("| " + " | ".join([
