@@ -308,6 +308,22 @@ def eth_ucy_tracking_form(results: Path) -> str:
                           splits=("zara1", "eth"))
 
 
+def eth_ucy_batch_rule(results: Path) -> str:
+    """The scept preset at the full budget, 3 seeds: the calibration run (``results/eth_ucy.json``, batch sizes from
+    the 64-sample probe seeded by the training seed) against the same with every sample probed (the rule now;
+    ``results/diagnostics/eth_ucy_cal_batch_rule.json``)."""
+    path = results / "diagnostics" / "eth_ucy_cal_batch_rule.json"
+    if not path.is_file():
+        return "- Not run yet."
+    arms = []
+    for label, recs in (("batch size from a 64-sample probe seeded by the training seed (before)",
+                         read_records(results / "eth_ucy.json")),
+                        ("batch size from every training sample (now)", read_records(path))):
+        arms.append((label, [r for r in recs if r.method == "scept" and r.modes == "joint" and not r.curve]))
+    splits = {r.split for r in arms[1][1]}
+    return _compare_seeded(((arms[0][0], [r for r in arms[0][1] if r.split in splits]), arms[1]))
+
+
 def eth_ucy_potential_clamp(results: Path) -> str:
     """The scept preset (with ScePT's policy wiring), 250 steps on zara1 and eth, 3 seeds: normalised tables (the
     scept arm of ``results/diagnostics/eth_ucy_seeds_wiring.json``) against ScePT's clamp of the unnormalised
@@ -718,6 +734,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_tracking_form": eth_ucy_tracking_form,
     "eth_ucy_simmf_full_wiring": eth_ucy_simmf_full_wiring,
     "eth_ucy_potential_clamp": eth_ucy_potential_clamp,
+    "eth_ucy_batch_rule": eth_ucy_batch_rule,
     "eth_ucy_ablation_wiring": lambda r: eth_ucy_ablation(r, "eth_ucy_seeds_wiring.json", "eth_ucy_seeds_wiring.json"),
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
