@@ -42,6 +42,8 @@ BEFORE_WIRING = Path("diagnostics") / "eth_ucy_cal_before_wiring.json"
 #: first), each (results file, row label): drawn under the current one (``results/eth_ucy.json``) in
 #: :func:`eth_ucy_calibration`; a missing file or split is skipped.
 CALIBRATION_OTHERS: tuple[tuple[Path, str], ...] = (
+    (Path("diagnostics") / "eth_ucy_cal_batch_rule.json",
+     "the preset with the batch size from every training sample (the rule now; probe)"),
     (Path("diagnostics") / "eth_ucy_cal_ped_world_axes.json",
      "the preset with `encoder.pedestrian_world_axes=true` (ScePT's pedestrian frame; probe)"),
     (BEFORE_WIRING, "`scept` preset before the policy wiring (its policy reads the history encoding)"),
