@@ -15,13 +15,12 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from simmf.evaluation.ablation import variant_config
-from simmf.scene.cache import atomic_write_bytes
+from simmf.evaluation.report import write_json
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.training.data import CliqueSampleDataset, samples_per_batch
 
@@ -56,8 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {r['split']} | {r['variant']} | {r['mean_cliques_per_sample']:.2f} | {r['batch_samples']} | "
               f"{', '.join(map(str, r['batch_samples_before_by_seed']))} |")
     a.out.parent.mkdir(parents=True, exist_ok=True)
-    data = (json.dumps({"cliques_per_batch": CLIQUES_PER_BATCH, "rows": rows}, indent=1) + "\n").encode()
-    atomic_write_bytes(a.out, lambda f: f.write(data))
+    write_json(a.out, {"cliques_per_batch": CLIQUES_PER_BATCH, "rows": rows})
     return 0
 
 
