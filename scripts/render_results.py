@@ -118,6 +118,7 @@ def eth_ucy_simmf_full_wiring(results: Path) -> str:
     head = ["split", "model", "N = 1 minADE / minFDE", "N = 5", "N = 20", "scored agents", "steps",
             "train wall (min)", "threads", "model / original at N = 5 (ADE, FDE)", "at N = 20"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    verdicts: list[str] = []
     for split, orig in SCEPT_ORIGINAL_ETH_UCY.items():
         one = _one(simmf, split=split, method="simmf", modes="joint", metric="min_fde_20")
         if one is None:
@@ -135,7 +136,16 @@ def eth_ucy_simmf_full_wiring(results: Path) -> str:
             split, "original ScePT (NVlabs code, this machine type)",
             *[f"{orig[n][0]:.3f} / {orig[n][1]:.3f}" for n in (1, 5, 20)],
             f"{SCEPT_ORIGINAL_SCORED_AGENTS[split]:,}", "1274", "39", "~1.6 cores", "1.00, 1.00", "1.00, 1.00"]) + " |")
-    return "\n".join(lines)
+        if n > 1:  # a verdict per number against the scept preset's seeds: only where the gap exceeds the spread
+            words = []
+            for k in (1, 5, 20):
+                for metric in (f"min_ade_{k}", f"min_fde_{k}"):
+                    a = _one(simmf, split=split, method="simmf", modes="joint", metric=metric)
+                    b = _one(now, split=split, method="scept", modes="joint", metric=metric)
+                    if a is not None and b is not None:
+                        words.append(f"{metric} {_gap(a, b)}")
+            verdicts.append(f"- **{split}, simmf against the scept preset**: " + "; ".join(words) + ".")
+    return "\n".join(lines) + ("\n\n" + "\n".join(verdicts) if verdicts else "")
 
 
 def eth_ucy_variants(results: Path) -> str:
@@ -710,7 +720,49 @@ def dataset_notes(results: Path, name: str) -> str:
     return "\n".join(lines)
 
 
+def driving_arms(results: Path, method: str, arms: tuple[tuple[str, Path], ...]) -> str:
+    """One ``method`` of a driving benchmark trained under several configurations: each arm ``(label, file under
+    results/)`` in a row with the dataset table's columns, then each later arm against the first on every column
+    (beyond the combined std or "within noise")."""
+    merged: list[Record] = []
+    rows: list[tuple[str, dict[str, object]]] = []
+    for i, (label, rel) in enumerate(arms):
+        path = results / rel
+        recs = [r for r in read_records(path) if r.method == method] if path.is_file() else []
+        if not recs:
+            return f"- Not run yet (no `{method}` records in `results/{rel}`)."
+        merged += [dataclasses.replace(r, method=f"arm{i}") for r in recs]
+        rows.append((label, {"method": f"arm{i}"}))
+    horizons = [h for h in ("1s", "2s", "3s", "4s") if select(merged, metric=f"fde3@{h}")]
+    cols = [(c, {"metric": m}) for c, m in (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"),
+                                            ("minADE_5", "min_ade_5"), ("minFDE_5", "min_fde_5"),
+                                            ("minFDE_10", "min_fde_10"))]
+    cols += [(f"FDE@{h} (best of 3)", {"metric": f"fde3@{h}"}) for h in horizons]
+    cols += [("collision rate", {"metric": "collision_rate"})]
+    lines = [render_table(merged, rows, cols), ""]
+    for i in range(1, len(arms)):
+        words = []
+        for metric in [c["metric"] for _, c in cols]:
+            a, b = _one(merged, method=f"arm{i}", metric=metric), _one(merged, method="arm0", metric=metric)
+            words.append(f"{metric} {_gap(a, b, unit='' if metric == 'collision_rate' else ' m')}")
+        lines.append(f"- **{arms[i][0]} against {arms[0][0]}**: " + "; ".join(words) + ".")
+    steps = {r.train_steps for r in merged if r.train_steps}
+    some = next(r for r in merged if r.train_steps)
+    lines.append(f"\n*{method}, {', '.join(str(s) for s in sorted(steps))} optimisation steps per seed, seeds "
+                 f"{len(some.seeds)}; arm commands: " + "; ".join(
+                     f"`{next(r.command for r in merged if r.method == f'arm{i}')}`" for i in range(len(arms))) + ".*")
+    return "\n".join(lines)
+
+
+#: INTERACTION's scept trained under ScePT's nuScenes training configuration (loss, KL and optimiser schedule,
+#: policy wiring, clique split), the benchmark's batches of 8 samples kept.
+INTERACTION_SCEPT_NUSC = Path("diagnostics") / "interaction_scept_nusc_config.json"
+
+
 RENDERERS: dict[str, Callable[[Path], str]] = {
+    "interaction_scept_nusc_config": lambda r: driving_arms(r, "scept", (
+        ("the interaction preset (our loss and optimiser for every variant)", Path("interaction.json")),
+        ("ScePT's nuScenes training configuration", INTERACTION_SCEPT_NUSC))),
     "interaction": lambda r: dataset_table(r, "interaction"),
     "interaction_notes": lambda r: dataset_notes(r, "interaction"),
     "nuscenes_mini": lambda r: dataset_table(r, "nuscenes_mini"),
