@@ -1,12 +1,12 @@
-"""Render the README's results tables from the committed, machine-written ``results/*.json``.
+"""Render the results tables of README.md and docs/ETH_UCY.md from the committed, machine-written ``results/*.json``.
 
-Each table sits between ``<!-- results:NAME -->`` and ``<!-- /results:NAME -->`` in README.md and is
+Each table sits between ``<!-- results:NAME -->`` and ``<!-- /results:NAME -->`` in one of :data:`DOCUMENTS` and is
 rewritten from the records (``simmf.evaluation.results``); no number in those blocks is typed by hand.
 The speed/memory blocks ``<!-- bench:NAME -->`` are rewritten too, by ``benchmarks/run_all.py``'s renderer
 from ``benchmarks/results/*.json``.
 
-    python scripts/render_results.py          # rewrite the blocks in README.md
-    python scripts/render_results.py --check  # exit 1 if README.md is not what the results files give
+    python scripts/render_results.py          # rewrite the blocks in README.md and docs/ETH_UCY.md
+    python scripts/render_results.py --check  # exit 1 if a document is not what the results files give
 """
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ from simmf.evaluation.benchmarks import SCEPT_ORIGINAL_ETH_UCY, SCEPT_ORIGINAL_S
 from simmf.evaluation.results import Record, fmt_mean_std, read_records, render_table, select
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The markdown files (relative to the repository root) whose results blocks this script renders.
+DOCUMENTS = ("README.md", "docs/ETH_UCY.md")
 
 
 #: The ETH/UCY runs made with the agglomerated cliques, before the ``eth_ucy`` preset took ScePT's clique split
@@ -831,8 +833,9 @@ def render(text: str, results: Path) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--check", action="store_true", help="only check that README.md is up to date")
-    ap.add_argument("--readme", type=Path, default=ROOT / "README.md")
+    ap.add_argument("--check", action="store_true", help="only check that the documents are up to date")
+    ap.add_argument("--doc", type=Path, action="append", default=None,
+                    help="a markdown file with results blocks (repeatable; default: every file of DOCUMENTS)")
     ap.add_argument("--results", type=Path, default=ROOT / "results")
     ap.add_argument("--figures", action="store_true",
                     help="also redraw docs/images/eth_ucy_learning_curve.png from the learning-curve records")
@@ -844,17 +847,20 @@ def main(argv: list[str] | None = None) -> int:
         cs = curves(read_records(a.results / "eth_ucy.json"), "eth_ucy")
         if cs:
             print(f"drew {plot_learning_curves(cs, ROOT / 'docs' / 'images' / 'eth_ucy_learning_curve.png')}")
-    old = a.readme.read_text()
-    new = render(old, a.results)
-    if a.check:
+    stale = []
+    for doc in a.doc or [ROOT / d for d in DOCUMENTS]:
+        old = doc.read_text()
+        new = render(old, a.results)
+        if a.check:
+            if new != old:
+                stale.append(doc)
+            continue
         if new != old:
-            print(f"{a.readme} is out of date with {a.results}: run python scripts/render_results.py", file=sys.stderr)
-            return 1
-        return 0
-    if new != old:
-        a.readme.write_text(new)
-    print(f"rendered {len(re.findall(r'<!-- results:', new))} results blocks into {a.readme}")
-    return 0
+            doc.write_text(new)
+        print(f"rendered {len(re.findall(r'<!-- results:', new))} results blocks into {doc}")
+    for doc in stale:
+        print(f"{doc} is out of date with {a.results}: run python scripts/render_results.py", file=sys.stderr)
+    return 1 if stale else 0
 
 
 if __name__ == "__main__":

@@ -57,7 +57,7 @@ def test_malformed_results_file_is_a_clear_error(tmp_path: Path) -> None:
 
 
 def test_readme_results_blocks_are_rendered_from_the_results_files() -> None:
-    """Every README results block equals what scripts/render_results.py makes of results/*.json."""
+    """Every results block of the rendered documents equals what scripts/render_results.py makes of results/*.json."""
     import importlib.util
 
     root = Path(__file__).resolve().parents[1]
@@ -65,6 +65,8 @@ def test_readme_results_blocks_are_rendered_from_the_results_files() -> None:
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    text = (root / "README.md").read_text()
-    assert text.count("<!-- results:") >= 1
-    assert mod.render(text, root / "results") == text, "README is out of date: run python scripts/render_results.py"
+    assert "README.md" in mod.DOCUMENTS
+    for doc in mod.DOCUMENTS:
+        text = (root / doc).read_text()
+        assert text.count("<!-- results:") >= 1, doc
+        assert mod.render(text, root / "results") == text, f"{doc} is out of date: run python scripts/render_results.py"
