@@ -669,12 +669,14 @@ _VARIANT_ORDER = ("simmf", "scept", "wo_S", "wo_A", "wo_T", "wo_B", "wo_O", "wo_
                   "constant_velocity")
 
 
-def dataset_table(results: Path, name: str) -> str:
-    """A real-data benchmark's headline metrics per variant and baseline (mean ± std over the seeds)."""
-    path = results / f"{name}.json"
+def dataset_table(results: Path, name: str, rel: Path | None = None) -> str:
+    """A real-data benchmark's headline metrics per variant and baseline (mean ± std over the seeds), from
+    ``results/<name>.json`` or ``results/<rel>``."""
+    rel = rel or Path(f"{name}.json")
+    path = results / rel
     recs = read_records(path) if path.is_file() else []
     if not recs:
-        return f"- Not run yet (no `results/{name}.json`)."
+        return f"- Not run yet (no `results/{rel}`)."
     last = DATASET_TABLES[name]
     methods = sorted({r.method for r in recs},
                      key=lambda m: _VARIANT_ORDER.index(m) if m in _VARIANT_ORDER else len(_VARIANT_ORDER))
@@ -697,13 +699,15 @@ def dataset_table(results: Path, name: str) -> str:
             f"`{some.command}`; {some.date}.*")
 
 
-def dataset_notes(results: Path, name: str) -> str:
+def dataset_notes(results: Path, name: str, rel: Path | None = None) -> str:
     """simmf against each other variant at the last horizon, the collision rate against scept's and, for
-    INTERACTION, the SIMMF-claims issue's target (FDE at the last horizon ≤ 0.9 × scept's)."""
-    path = results / f"{name}.json"
+    INTERACTION, the SIMMF-claims issue's target (FDE at the last horizon ≤ 0.9 × scept's); from
+    ``results/<name>.json`` or ``results/<rel>``."""
+    rel = rel or Path(f"{name}.json")
+    path = results / rel
     recs = read_records(path) if path.is_file() else []
     if not recs:
-        return f"- Not run yet (no `results/{name}.json`)."
+        return f"- Not run yet (no `results/{rel}`)."
     last = DATASET_TABLES[name]
     metric = f"fde3@{last}"
     ours = _one(recs, method="simmf", metric=metric)
@@ -719,6 +723,45 @@ def dataset_notes(results: Path, name: str) -> str:
     c_o, c_s = _one(recs, method="simmf", metric="collision_rate"), _one(recs, method="scept", metric="collision_rate")
     if c_o is not None and c_s is not None:
         lines.append(f"- **Collision rate, simmf against scept**: {_gap(c_o, c_s, unit='')}.")
+    return "\n".join(lines)
+
+
+#: The ETH/UCY splits other than zara1 and eth at 250 steps, simmf and scept, seed 0 (the batch-size rule of the
+#: 250-step 3-seed runs in ``eth_ucy_seeds_wiring.json``, whose seed 0 gives zara1 and eth).
+FIVE_SPLITS_250 = Path("diagnostics") / "eth_ucy_five_splits_250.json"
+
+
+def eth_ucy_five_splits(results: Path) -> str:
+    """Best of 20 (joint modes) on the five leave-one-out splits at 250 steps, seed 0: zara1 and eth from the
+    3-seed wiring runs (their seed-0 values), hotel, univ and zara2 from :data:`FIVE_SPLITS_250`; the average over
+    the splits present, next to the published rows (which train far longer)."""
+    from simmf.evaluation.benchmarks import ETH_UCY_PUBLISHED, ETH_UCY_SCENES
+
+    path = results / FIVE_SPLITS_250
+    if not path.is_file():
+        return "- Not run yet."
+    recs = [r for r in [*read_records(results / "diagnostics" / "eth_ucy_seeds_wiring.json"), *read_records(path)]
+            if r.modes == "joint" and not r.curve and r.method in ("simmf", "scept")]
+    head = ["method", *ETH_UCY_SCENES, "average"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for method in ("simmf", "scept"):
+        cells, ade, fde = [], [], []
+        for split in ETH_UCY_SCENES:
+            a = _one(recs, split=split, method=method, metric="min_ade_20")
+            f = _one(recs, split=split, method=method, metric="min_fde_20")
+            if a is None or f is None:
+                cells.append("–")
+                continue
+            ade.append(a.seeds[0])
+            fde.append(f.seeds[0])
+            cells.append(f"{a.seeds[0]:.3f} / {f.seeds[0]:.3f}")
+        avg = f"{sum(ade) / len(ade):.3f} / {sum(fde) / len(fde):.3f}" if len(ade) == len(ETH_UCY_SCENES) else "–"
+        lines.append(f"| `{method}` (this repo, 250 steps, seed 0) | " + " | ".join(cells) + f" | {avg} |")
+    for name, vals in ETH_UCY_PUBLISHED.items():
+        a5 = [vals[s][0] for s in ETH_UCY_SCENES]
+        f5 = [vals[s][1] for s in ETH_UCY_SCENES]
+        lines.append(f"| {name} | " + " | ".join(f"{x:.2f} / {y:.2f}" for x, y in zip(a5, f5, strict=True))
+                     + f" | {sum(a5) / 5:.2f} / {sum(f5) / 5:.2f} |")
     return "\n".join(lines)
 
 
@@ -762,6 +805,9 @@ INTERACTION_SCEPT_NUSC = Path("diagnostics") / "interaction_scept_nusc_config.js
 
 
 RENDERERS: dict[str, Callable[[Path], str]] = {
+    "eth_ucy_five_splits": eth_ucy_five_splits,
+    "interaction_nusc_config": lambda r: dataset_table(r, "interaction", INTERACTION_SCEPT_NUSC),
+    "interaction_nusc_config_notes": lambda r: dataset_notes(r, "interaction", INTERACTION_SCEPT_NUSC),
     "interaction_scept_nusc_config": lambda r: driving_arms(r, "scept", (
         ("the interaction preset (our loss and optimiser for every variant)", Path("interaction.json")),
         ("ScePT's nuScenes training configuration", INTERACTION_SCEPT_NUSC))),

@@ -4,7 +4,9 @@
 name: simmf
 model: simmf
 model_overrides:
-  # The real-data loss settings of the eth_ucy preset (against latent mode collapse), for every variant.
+  # Our loss for every variant (winner-takes-all 0.8, a small KL: against latent mode collapse), not ScePT's
+  # nuScenes schedule; on INTERACTION the scept variant under ScePT's settings is within noise of this
+  # (results/diagnostics/interaction_scept_nusc_config.json, the README's INTERACTION section).
   loss: {wta_weight: 0.8, kl: {kind: sigmoid, start: 0.005, end: 0.05, center: 500.0, width: 150.0}}
 cliques: simmf
 data:
