@@ -692,11 +692,12 @@ def dataset_table(results: Path, name: str, rel: Path | None = None) -> str:
     seeds = max(len(r.seeds) for r in trained) if trained else 1
     walls = "; ".join(f"{r.method} {r.train_wall_s / 60:.0f} min" for r in trained if r.train_wall_s)
     some = trained[0] if trained else recs[0]
+    commands = list(dict.fromkeys(r.command for r in (trained or recs)))
     return (f"{table}\n\n*Split `{some.split}`; {some.scored_agents:,} scored agents; {seeds} training seed"
             f"{'s (mean ± sample std)' if seeds > 1 else ' (no spread: no claim)'}; "
             f"{some.train_steps} optimisation steps per variant and seed, {some.threads} CPU thread(s); mean "
-            f"training wall time per seed (under the load of parallel runs): {walls}; command: "
-            f"`{some.command}`; {some.date}.*")
+            f"training wall time per seed (under the load of parallel runs): {walls}; "
+            f"command{'s' * (len(commands) > 1)}: " + "; ".join(f"`{c}`" for c in commands) + f"; {some.date}.*")
 
 
 def dataset_notes(results: Path, name: str, rel: Path | None = None) -> str:
