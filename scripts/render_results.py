@@ -735,7 +735,7 @@ FIVE_SPLITS_250 = Path("diagnostics") / "eth_ucy_five_splits_250.json"
 def eth_ucy_five_splits(results: Path) -> str:
     """Best of 20 (joint modes) on the five leave-one-out splits at 250 steps, seed 0: zara1 and eth from the
     3-seed wiring runs (their seed-0 values), hotel, univ and zara2 from :data:`FIVE_SPLITS_250`; the average over
-    the splits present, next to the published rows (which train far longer)."""
+    the five splits ("–" while one is missing), next to the published rows (which train far longer)."""
     from simmf.evaluation.benchmarks import ETH_UCY_PUBLISHED, ETH_UCY_SCENES
 
     path = results / FIVE_SPLITS_250
