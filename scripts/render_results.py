@@ -669,6 +669,18 @@ _VARIANT_ORDER = ("simmf", "scept", "wo_S", "wo_A", "wo_T", "wo_B", "wo_O", "wo_
                   "constant_velocity")
 
 
+def _driving_columns(recs: list[Record]) -> list[tuple[str, dict[str, object]]]:
+    """The driving benchmarks' table columns: best of 1 / 5 / 10, FDE (best of 3) at each whole second present in
+    ``recs``, collision rate."""
+    horizons = [h for h in ("1s", "2s", "3s", "4s") if select(recs, metric=f"fde3@{h}")]
+    cols: list[tuple[str, dict[str, object]]] = [
+        (c, {"metric": m}) for c, m in (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"), ("minADE_5", "min_ade_5"),
+                                        ("minFDE_5", "min_fde_5"), ("minFDE_10", "min_fde_10"))]
+    cols += [(f"FDE@{h} (best of 3)", {"metric": f"fde3@{h}"}) for h in horizons]
+    cols += [("collision rate", {"metric": "collision_rate"})]
+    return cols
+
+
 def dataset_table(results: Path, name: str, rel: Path | None = None) -> str:
     """A real-data benchmark's headline metrics per variant and baseline (mean ± std over the seeds), from
     ``results/<name>.json`` or ``results/<rel>``."""
@@ -681,12 +693,7 @@ def dataset_table(results: Path, name: str, rel: Path | None = None) -> str:
     methods = sorted({r.method for r in recs},
                      key=lambda m: _VARIANT_ORDER.index(m) if m in _VARIANT_ORDER else len(_VARIANT_ORDER))
     rows = [(f"**{m}**" if m in ("simmf", "scept") else m, {"method": m}) for m in methods]
-    horizons = [h for h in ("1s", "2s", "3s", "4s") if select(recs, metric=f"fde3@{h}")]
-    cols = [(c, {"metric": m}) for c, m in (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"),
-                                            ("minADE_5", "min_ade_5"), ("minFDE_5", "min_fde_5"),
-                                            ("minFDE_10", "min_fde_10"))]
-    cols += [(f"FDE@{h} (best of 3)", {"metric": f"fde3@{h}"}) for h in horizons]
-    cols += [("collision rate", {"metric": "collision_rate"})]
+    cols = _driving_columns(recs)
     table = render_table(recs, rows, cols)
     trained = [r for r in recs if r.train_steps and r.metric == f"fde3@{last}"]
     seeds = max(len(r.seeds) for r in trained) if trained else 1
@@ -779,12 +786,7 @@ def driving_arms(results: Path, method: str, arms: tuple[tuple[str, Path], ...])
             return f"- Not run yet (no `{method}` records in `results/{rel}`)."
         merged += [dataclasses.replace(r, method=f"arm{i}") for r in recs]
         rows.append((label, {"method": f"arm{i}"}))
-    horizons = [h for h in ("1s", "2s", "3s", "4s") if select(merged, metric=f"fde3@{h}")]
-    cols = [(c, {"metric": m}) for c, m in (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"),
-                                            ("minADE_5", "min_ade_5"), ("minFDE_5", "min_fde_5"),
-                                            ("minFDE_10", "min_fde_10"))]
-    cols += [(f"FDE@{h} (best of 3)", {"metric": f"fde3@{h}"}) for h in horizons]
-    cols += [("collision rate", {"metric": "collision_rate"})]
+    cols = _driving_columns(merged)
     lines = [render_table(merged, rows, cols), ""]
     for i in range(1, len(arms)):
         words = []
