@@ -807,7 +807,17 @@ def driving_arms(results: Path, method: str, arms: tuple[tuple[str, Path], ...])
 INTERACTION_SCEPT_NUSC = Path("diagnostics") / "interaction_scept_nusc_config.json"
 
 
+#: INTERACTION's simmf and scept with the mode-ranking loss (``loss.ranking_weight=1``) on top of the interaction
+#: preset, everything else as in ``results/interaction.json``.
+INTERACTION_RANKING = Path("diagnostics") / "interaction_ranking.json"
+
+
 RENDERERS: dict[str, Callable[[Path], str]] = {
+    "interaction_ranking_notes": lambda r: dataset_notes(r, "interaction", INTERACTION_RANKING),
+    "interaction_ranking_simmf": lambda r: driving_arms(r, "simmf", (
+        ("the interaction preset", Path("interaction.json")), ("+ mode ranking", INTERACTION_RANKING))),
+    "interaction_ranking_scept": lambda r: driving_arms(r, "scept", (
+        ("the interaction preset", Path("interaction.json")), ("+ mode ranking", INTERACTION_RANKING))),
     "eth_ucy_five_splits": eth_ucy_five_splits,
     "interaction_nusc_config": lambda r: dataset_table(r, "interaction", INTERACTION_SCEPT_NUSC),
     "interaction_nusc_config_notes": lambda r: dataset_notes(r, "interaction", INTERACTION_SCEPT_NUSC),
