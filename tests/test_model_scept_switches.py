@@ -173,20 +173,23 @@ def test_guide_waypoints_change_with_the_latent() -> None:
     ctx = torch.relu(m.policy.ctx(x[t]))
     k = m.config.latent.num_categories
     z_a = torch.arange(k)[None].expand(t.numel(), -1)  # hypothesis j holds category j
-    rows, table = m._guide_segment(m._guide_start(x[t], k), z_a, ctx, 8)
+    rows, table = m._guide_segment(m._guide_start(x[t], b.hist[t, -1, 3:5], k), z_a, ctx, 8)  # type: ignore[attr-defined]
     assert table.shape == (t.numel(), k, 8, 2) and rows.g is not None and rows.g.shape[0] == t.numel() * k
     table = table.detach()
     for i, j in itertools.combinations(range(k), 2):  # every pair of categories differs
         assert float((table[:, i] - table[:, j]).abs().max()) > 1e-4
 
 
-@pytest.mark.parametrize(("preset", "h0_latent"), list(itertools.product(["simmf", "scept"], [False, True])))
-def test_shared_guide_rows_equal_the_guide_run_on_every_hypothesis(preset: str, h0_latent: bool) -> None:
+@pytest.mark.parametrize(("preset", "h0_latent", "output"),
+                         [(p, h, "position") for p, h in itertools.product(["simmf", "scept"], [False, True])]
+                         + [("simmf", True, "velocity_residual"), ("scept", False, "velocity_residual")])
+def test_shared_guide_rows_equal_the_guide_run_on_every_hypothesis(preset: str, h0_latent: bool, output: str) -> None:
     """The decoder runs the guide once per distinct (agent, own latent prefix); the reference runs it on every
     (agent, hypothesis) row with that hypothesis' own latents (with ``guide_h0_latent``, from ``g_0`` of
-    ``[x, one-hot z_0]``). The waypoints are the same."""
+    ``[x, one-hot z_0]``), and turns its outputs into waypoints (``velocity_residual``: integrated velocity
+    offsets from the current velocity). The waypoints are the same."""
     torch.manual_seed(0)
-    m = SIMMF(tiny_config(preset, **{"policy.guide_h0_latent": h0_latent})).eval()
+    m = SIMMF(tiny_config(preset, **{"policy.guide_h0_latent": h0_latent, "policy.guide_output": output})).eval()
     b = _batch(m)
     x_all, e = m.encode(b)  # type: ignore[arg-type]
     with torch.no_grad():
@@ -204,15 +207,21 @@ def test_shared_guide_rows_equal_the_guide_run_on_every_hypothesis(preset: str, 
             g = torch.tanh(m.policy.guide_h0(x_rows))
         c = ctx[:, None].expand(-1, nb, -1).reshape(at * nb, -1)
         want = []
+        v0 = tg.s0[:, None, 3:5].expand(-1, nb, -1).reshape(at * nb, 2)
+        wp = torch.zeros_like(v0)
         for step in range(t_len):
             zoh = torch.nn.functional.one_hot(own[:, :, step // seg_len].reshape(-1), k).to(c.dtype)
             g = m.policy.guide_gru(torch.cat([c, zoh], -1), g)  # the reference: nn.GRUCell on [ctx, one-hot z]
-            want.append((m.policy.guide_out(g) * m.pos_scale).reshape(at, nb, 2))
+            if output == "position":
+                wp = m.policy.guide_out(g) * m.pos_scale
+            else:
+                wp = wp + (v0 + m.policy.guide_out(g) * m.vel_scale) * m.config.time.dt
+            want.append(wp.reshape(at, nb, 2))
     assert dec.ref is not None
     torch.testing.assert_close(dec.ref, torch.stack(want, 2), atol=1e-5, rtol=1e-5)
     distinct = {(a, int(own[a, j, 0])) for a in range(at) for j in range(nb)}
     with torch.no_grad():
-        rows, _ = m._guide_segment(m._guide_start(tg.x, nb), own[:, :, 0], ctx, 1)
+        rows, _ = m._guide_segment(m._guide_start(tg.x, tg.s0[:, 3:5], nb), own[:, :, 0], ctx, 1)
     assert rows.g is not None and rows.g.shape[0] == len(distinct) < at * nb  # one row per (agent, first latent)
     if h0_latent:  # g_0 itself depends on the latent: two categories of one agent start apart
         with torch.no_grad():
@@ -220,6 +229,28 @@ def test_shared_guide_rows_equal_the_guide_run_on_every_hypothesis(preset: str, 
         assert float((g0[0] - g0[1]).abs().max()) > 1e-4
         with pytest.raises(ValueError, match="z_onehot"):
             m.policy.guide_initial_state(tg.x)
+
+
+def test_velocity_residual_guide_starts_as_constant_velocity() -> None:
+    """With ``guide_output: velocity_residual`` and the output layer at zero the guide's waypoints are the
+    constant-velocity path from the current state, ``w_t = (t + 1) dt v_0``, whatever the latent; the
+    ``position`` guide's are then all at the origin."""
+    for output in ("velocity_residual", "position"):
+        torch.manual_seed(0)
+        m = SIMMF(tiny_config("scept", **{"policy.guide_output": output})).eval()
+        torch.nn.init.zeros_(m.policy.guide_out.weight)
+        torch.nn.init.zeros_(m.policy.guide_out.bias)
+        b = _batch(m)
+        with torch.no_grad():
+            x_all, e = m.encode(b)  # type: ignore[arg-type]
+            dec = m._decode(b, x_all, e, 4, 0, train=False)  # type: ignore[arg-type]
+            tg = m._targets(b, x_all, e)  # type: ignore[arg-type]
+        assert dec.ref is not None
+        t_len, dt = m.config.time.horizon_steps, m.config.time.dt
+        steps = torch.arange(1, t_len + 1, dtype=dec.ref.dtype) * dt
+        want = tg.s0[:, None, None, 3:5] * steps[None, None, :, None] if output == "velocity_residual" else 0.0
+        torch.testing.assert_close(dec.ref, torch.zeros_like(dec.ref) + want, atol=1e-5, rtol=1e-5)
+        assert float(tg.s0[:, 3:5].abs().max()) > 0.1  # the agents move, so the two outputs differ
 
 
 def test_one_latent_step_changes_only_the_steps_it_governs() -> None:

@@ -176,6 +176,10 @@ class LatentConfig:
     log_potential_clamp: float | None = None
 
 
+#: ``PolicyConfig.guide_output`` values: the guide's output is the waypoint, or a velocity offset from v_0.
+GUIDE_OUTPUTS = ("position", "velocity_residual")
+
+
 def _default_limits() -> dict[str, tuple[float, float]]:
     return {"VEHICLE": (5.0, 1.0), "PEDESTRIAN": (5.0, 5.0), "CYCLIST": (3.0, 1.5)}
 
@@ -203,7 +207,13 @@ class PolicyConfig:
     static encoding, the initial state a map of the agent's current state (ego features at ``t = 0``), so that
     the history reaches the rollout only through the guide's waypoints. ``guide_h0_latent`` (ScePT's): the
     guide's initial state is a map of ``[x, one-hot z]`` (the first latent step's category), not of ``x``
-    alone."""
+    alone.
+
+    ``guide_output``: what the guide's output layer gives at each policy step. ``"position"`` (ScePT's): the
+    waypoint itself, ``w_t = Linear(g_t) * position_scale_m`` (agent frame, m). ``"velocity_residual"`` (ours):
+    a velocity offset from the agent's current velocity ``v_0`` (agent frame, m/s), integrated,
+    ``w_t = w_{t-1} + (v_0 + Linear(g_t) * velocity_scale_mps) * dt`` with ``w_{-1} = 0``, so an untrained guide
+    is the constant-velocity path and the GRU only learns the departures from it."""
 
     hidden: int = 64
     interaction_hidden: int = 32
@@ -214,6 +224,7 @@ class PolicyConfig:
     head_frozen_middle: bool = False
     static_context: bool = True
     guide_h0_latent: bool = False
+    guide_output: str = "position"
     control_limits: dict[str, tuple[float, float]] = dataclasses.field(default_factory=_default_limits)
     dynamics: dict[str, str] = dataclasses.field(default_factory=_default_dynamics)
 
@@ -437,6 +448,8 @@ def validate(cfg: ModelConfig) -> None:
     _require(p.hidden >= 1 and p.interaction_hidden >= 1, "policy.hidden", "must be >= 1")
     _require(p.guide_hidden >= 1, "policy.guide_hidden", "must be >= 1")
     _require(p.guide or not p.guide_h0_latent, "policy.guide_h0_latent", "needs policy.guide: true")
+    _require(p.guide_output in GUIDE_OUTPUTS, "policy.guide_output",
+             f"must be one of {list(GUIDE_OUTPUTS)}, got {p.guide_output!r}")
     _require(p.guide or p.static_context, "policy.static_context",
              "false needs policy.guide: true (without the guide the rollout would never see the history)")
     for name in cfg.agent_types:

@@ -19,9 +19,10 @@ With the **guide** on (ScePT's guide GRU, ``PolicyConfig.guide``), a second GRU 
 ``Hg``) runs one step ahead of the policy: ``g' = GRUCell([ctx, one-hot z_t], g)`` with
 ``g_0 = tanh(Linear(x))`` (``tanh(Linear([x, one-hot z_0]))`` with ``guide_h0_latent``, ScePT's) and the
 reference waypoint ``w_t = Linear(g') * pos_scale`` (agent frame at
-``t``, m). The policy's GRU input and head then also take the offsets ``(w_{t-1} - p, w_t - p) /
-pos_scale`` ``[R, 4]`` from the current predicted position ``p`` (``w_{-1} = 0``, the start). With
-``z_to_head`` the one-hot ``z_t`` enters the action head as well.
+``t``, m; with ``guide_output: velocity_residual`` the output is a velocity offset from the current velocity,
+integrated: ``w_t = w_{t-1} + (v_0 + Linear(g') * vel_scale) dt``). The policy's GRU input and head then
+also take the offsets ``(w_{t-1} - p, w_t - p) / pos_scale`` ``[R, 4]`` from the current predicted position
+``p`` (``w_{-1} = 0``, the start). With ``z_to_head`` the one-hot ``z_t`` enters the action head as well.
 
 The GRU state ``h`` is also "what has been decoded so far" for the next latent step's potentials.
 Parameters (defaults ``x = 196, H = 64, Di = 32, K = 4``, hidden ``(64,)``): 72,516 (60,228 with
@@ -117,11 +118,12 @@ class ClosedLoopPolicy(nn.Module):
         per_agent = F.linear(ctx, w_ih[:, :h], self.guide_gru.bias_ih)  # [A, 3 Hg]
         return per_agent[agent] + w_ih[:, h:].t()[z]
 
-    def guide_step(self, g: Tensor, gates_in: Tensor, pos_scale: float) -> tuple[Tensor, Tensor]:
+    def guide_step(self, g: Tensor, gates_in: Tensor) -> tuple[Tensor, Tensor]:
         """One guide step from precomputed input gates: ``g [R, Hg]``, ``gates_in [R, 3 Hg]``
-        (:meth:`guide_input_gates`) -> (waypoint ``[R, 2]`` in m, agent frame at ``t``; ``g' [R, Hg]``)."""
+        (:meth:`guide_input_gates`) -> (the output layer's ``Linear(g') [R, 2]``, unscaled; ``g' [R, Hg]``).
+        The model turns the output into a waypoint (``PolicyConfig.guide_output``)."""
         g = gru_cell_update(self.guide_gru, gates_in, g)
-        return self.guide_out(g) * pos_scale, g
+        return self.guide_out(g), g
 
     def static_input_gates(self, z_onehot: Tensor, ctx: Tensor, agent_of_row: Tensor) -> Tensor:
         """The policy GRU's input gates of the inputs that stay fixed over a latent segment, ``[R, 3 H]``: the

@@ -181,6 +181,8 @@ class _GuideRows:
     agent: Tensor  # [U] target-local agent of each row
     row_of: Tensor  # [A_t, M] the row of each (agent, hypothesis)
     x: Tensor  # [A_t, Dx] the target agents' static encodings
+    last_wp: Tensor  # [U, 2] each row's last waypoint (agent frame, m; 0 before the first)
+    v0: Tensor  # [A_t, 2] the target agents' current velocities (agent frame, m/s)
 
 
 class SIMMF(nn.Module):
@@ -353,7 +355,7 @@ class SIMMF(nn.Module):
         h = h0[:, None]
         traj = state.new_zeros((at, 1, 0, 5))
         guided = self.policy.guided
-        guide = self._guide_start(x) if guided else None
+        guide = self._guide_start(x, tg.s0[:, 3:5]) if guided else None
         ref = state.new_zeros((at, 1, 0, 2))  # guide waypoints so far
         prev_wp = state.new_zeros((at, 1, 2))  # the previous waypoint (the start before the first)
         score_p = x.new_zeros((c, 1))
@@ -527,7 +529,7 @@ class SIMMF(nn.Module):
                              f"{cfg.num_latent_steps}")
         speed0 = dyn.initial_speed(tg.s0, tg.dyn_t)
         h0, ctx = self.policy.initial_state(tg.x, ego_features(tg.s0, speed0, self.pos_scale, self.vel_scale))
-        guide = self._guide_start(tg.x, b) if self.policy.guided else None
+        guide = self._guide_start(tg.x, tg.s0[:, 3:5], b) if self.policy.guided else None
         seg = _Segment(state=tg.s0[:, None].expand(-1, b, -1), speed=speed0[:, None].expand(-1, b),
                        h=h0[:, None].expand(-1, b, -1), prev_wp=tg.s0.new_zeros((at, b, 2)),
                        zoh=tg.s0.new_zeros((at, b, k)))
@@ -585,12 +587,13 @@ class SIMMF(nn.Module):
             states.append(seg.state)
         return torch.stack(states, 2), (torch.stack(waypoints, 2) if waypoints else None)
 
-    def _guide_start(self, x: Tensor, num_hypotheses: int = 1) -> _GuideRows:
-        """The guide before any latent step: one row per target agent (encodings ``x [A_t, Dx]``), shared by its
-        ``num_hypotheses`` hypotheses."""
+    def _guide_start(self, x: Tensor, v0: Tensor, num_hypotheses: int = 1) -> _GuideRows:
+        """The guide before any latent step: one row per target agent (encodings ``x [A_t, Dx]``, current
+        velocities ``v0 [A_t, 2]`` in the agent frame, m/s), shared by its ``num_hypotheses`` hypotheses."""
         agent = torch.arange(x.shape[0], device=x.device)
         g = None if self.policy.guide_h0_latent else self.policy.guide_initial_state(x)  # else: at the first segment
-        return _GuideRows(g=g, agent=agent, row_of=agent[:, None].expand(-1, num_hypotheses), x=x)
+        return _GuideRows(g=g, agent=agent, row_of=agent[:, None].expand(-1, num_hypotheses), x=x,
+                          last_wp=v0.new_zeros((x.shape[0], 2)), v0=v0)
 
     def _guide_segment(self, guide: _GuideRows, z_a: Tensor, ctx: Tensor, num_steps: int
                        ) -> tuple[_GuideRows, Tensor]:
@@ -606,13 +609,17 @@ class SIMMF(nn.Module):
             g = self.policy.guide_initial_state(guide.x[agent], F.one_hot(z_u, k).to(guide.x.dtype))  # [U', Hg]
         else:
             g = guide.g[parent]
+        residual = self.config.policy.guide_output == "velocity_residual"
+        wp, v0, dt = guide.last_wp[parent], guide.v0[agent], self.config.time.dt  # [U', 2], [U', 2]
         out = []
         for _ in range(num_steps):
-            wp, g = self.policy.guide_step(g, gates_in, self.pos_scale)
+            raw, g = self.policy.guide_step(g, gates_in)
+            # the waypoint itself (ScePT's), or the integral of a velocity offset from v_0 (velocity_residual)
+            wp = wp + (v0 + raw * self.vel_scale) * dt if residual else raw * self.pos_scale
             out.append(wp)
         row_of = row_of.reshape(z_a.shape)
         waypoints = torch.stack(out, 1) if out else ctx.new_zeros((pairs.numel(), 0, 2))  # [U', L, 2]
-        return _GuideRows(g=g, agent=agent, row_of=row_of, x=guide.x), waypoints[row_of]
+        return _GuideRows(g=g, agent=agent, row_of=row_of, x=guide.x, last_wp=wp, v0=guide.v0), waypoints[row_of]
 
     @staticmethod
     def _candidate_z(par: Tensor, qi: Tensor, digit_pow: Tensor, k: int, nmax: int,
