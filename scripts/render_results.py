@@ -43,7 +43,13 @@ BEFORE_WIRING = Path("diagnostics") / "eth_ucy_cal_before_wiring.json"
 #: Other full-budget calibration runs of the scept preset (probes of one switch, then earlier runs, newest
 #: first), each (results file, row label): drawn under the current one (``results/eth_ucy.json``) in
 #: :func:`eth_ucy_calibration`; a missing file or split is skipped.
+#: The calibration command with ``model_overrides.policy.guide_output=velocity_residual`` (3 seeds, batch sizes from
+#: every training sample).
+GUIDE_VELOCITY_RESIDUAL = Path("diagnostics") / "eth_ucy_cal_guide_velocity_residual.json"
+
 CALIBRATION_OTHERS: tuple[tuple[Path, str], ...] = (
+    (GUIDE_VELOCITY_RESIDUAL,
+     "the preset with `policy.guide_output=velocity_residual` (the guide integrates velocity offsets; probe)"),
     (Path("diagnostics") / "eth_ucy_cal_batch_rule.json",
      "the preset with the batch size from every training sample (the rule now; probe)"),
     (Path("diagnostics") / "eth_ucy_cal_ped_world_axes.json",
@@ -336,6 +342,57 @@ def eth_ucy_batch_rule(results: Path) -> str:
         arms.append((label, [r for r in recs if r.method == "scept" and r.modes == "joint" and not r.curve]))
     splits = {r.split for r in arms[1][1]}
     return _compare_seeded(((arms[0][0], [r for r in arms[0][1] if r.split in splits]), arms[1]))
+
+
+def eth_ucy_guide_output(results: Path) -> str:
+    """The scept preset at the full budget, 3 seeds, batch sizes from every training sample: the guide's outputs
+    are its waypoints (ScePT's; ``results/diagnostics/eth_ucy_cal_batch_rule.json``) against velocity offsets from
+    the current velocity, integrated (``policy.guide_output=velocity_residual``; :data:`GUIDE_VELOCITY_RESIDUAL`)."""
+    return _compare_files(results, ("guide outputs the waypoints (ScePT's)", "eth_ucy_cal_batch_rule.json"),
+                          ("guide outputs velocity offsets from v0, integrated", GUIDE_VELOCITY_RESIDUAL.name),
+                          splits=("zara1", "eth"))
+
+
+#: ``scripts/eth_ucy_decoder_lab.py``: K-mode winner-takes-all decoders on one agent's history, no full model.
+DECODER_LAB = Path("diagnostics") / "eth_ucy_decoder_lab.json"
+
+#: The lab's decoders, in table order, with their row labels.
+DECODER_LAB_ROWS = (
+    ("mlp", "MLP, the waypoints directly"),
+    ("guide_position", "the model's guide GRU, outputs the waypoints (ScePT's `guide_output: position`)"),
+    ("guide_velocity_residual", "the model's guide GRU, outputs velocity offsets from v0 (`velocity_residual`)"),
+)
+
+
+def eth_ucy_decoder_lab(results: Path) -> str:
+    """The decoder lab (:data:`DECODER_LAB`): best of K per decoder and split (mean ± std over seeds), with the
+    original ScePT's best of 5 and 20 and the scept preset's best of 20 (``results/eth_ucy.json``) for scale."""
+    recs = read_records(results / DECODER_LAB)
+    if not recs:
+        return "- Not run yet."
+    k = int(recs[0].metric.rsplit("_", 1)[1])
+    lines = [f"| split | decoder (K = {k} modes, winner-takes-all) | steps | seeds | minADE_{k} / minFDE_{k} | "
+             "test windows | train s per seed |", "|---|---|---|---|---|---|---|"]
+    for split in sorted({r.split for r in recs}, key=lambda sp: (sp != "zara1", sp)):
+        for method, label in DECODER_LAB_ROWS:
+            a = _one(recs, split=split, method=method, metric=f"min_ade_{k}")
+            f = _one(recs, split=split, method=method, metric=f"min_fde_{k}")
+            if a is None or f is None:
+                continue
+            lines.append(f"| {split} | {label} | {a.train_steps} | {len(a.seeds)} | {fmt_mean_std(a)} / "
+                         f"{fmt_mean_std(f)} | {a.scored_agents:,} | {a.train_wall_s or 0:.0f} |")
+        orig = SCEPT_ORIGINAL_ETH_UCY.get(split)
+        if orig is not None:
+            lines.append(f"| {split} | *for scale:* original ScePT, best of 5 / best of 20 (joint modes) | 1274 | 1 | "
+                         f"{orig[5][0]:.3f} / {orig[5][1]:.3f}; {orig[20][0]:.3f} / {orig[20][1]:.3f} | "
+                         f"{SCEPT_ORIGINAL_SCORED_AGENTS[split]:,} | – |")
+        cal = [r for r in read_records(results / "eth_ucy.json") if not r.curve and r.method == "scept"
+               and r.modes == "joint" and r.split == split]
+        if cal:
+            lines.append(f"| {split} | *for scale:* the `scept` preset, best of 20 (joint modes) | "
+                         f"{cal[0].train_steps} | {len(cal[0].seeds)} | {_pair(cal, 20, {})} | "
+                         f"{cal[0].scored_agents:,} | – |")
+    return "\n".join(lines) + f"\n\n*Command: `{recs[0].command}`.*"
 
 
 def eth_ucy_potential_clamp(results: Path) -> str:
@@ -850,6 +907,8 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_simmf_full_wiring": eth_ucy_simmf_full_wiring,
     "eth_ucy_potential_clamp": eth_ucy_potential_clamp,
     "eth_ucy_batch_rule": eth_ucy_batch_rule,
+    "eth_ucy_guide_output": eth_ucy_guide_output,
+    "eth_ucy_decoder_lab": eth_ucy_decoder_lab,
     "eth_ucy_ablation_wiring": lambda r: eth_ucy_ablation(r, "eth_ucy_seeds_wiring.json", "eth_ucy_seeds_wiring.json"),
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
