@@ -392,7 +392,9 @@ def eth_ucy_decoder_lab(results: Path) -> str:
             lines.append(f"| {split} | *for scale:* the `scept` preset, best of 20 (joint modes) | "
                          f"{cal[0].train_steps} | {len(cal[0].seeds)} | {_pair(cal, 20, {})} | "
                          f"{cal[0].scored_agents:,} | – |")
-    return "\n".join(lines) + f"\n\n*Command: `{recs[0].command}`.*"
+    commands = sorted({r.command for r in recs})
+    return "\n".join(lines) + "\n\n*" + ("Commands" if len(commands) > 1 else "Command") + ": " + "; ".join(
+        f"`{c}`" for c in commands) + ".*"
 
 
 def eth_ucy_potential_clamp(results: Path) -> str:
