@@ -353,6 +353,15 @@ def eth_ucy_guide_output(results: Path) -> str:
                           splits=("zara1", "eth"))
 
 
+def eth_ucy_simmf_guide_output(results: Path) -> str:
+    """simmf, 250 steps on zara1, 3 seeds (the 250-step runs' batch rule): ScePT's waypoint guide (the simmf arm of
+    ``results/diagnostics/eth_ucy_seeds_wiring.json``) against ``policy.guide_output=velocity_residual``
+    (``results/diagnostics/eth_ucy_simmf_guide_velocity_residual.json``)."""
+    return _compare_files(results, ("guide outputs the waypoints (ScePT's)", "eth_ucy_seeds_wiring.json"),
+                          ("guide outputs velocity offsets from v0, integrated",
+                           "eth_ucy_simmf_guide_velocity_residual.json"), splits=("zara1",), method="simmf")
+
+
 #: ``scripts/eth_ucy_decoder_lab.py``: K-mode winner-takes-all decoders on one agent's history, no full model.
 DECODER_LAB = Path("diagnostics") / "eth_ucy_decoder_lab.json"
 
@@ -910,6 +919,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_potential_clamp": eth_ucy_potential_clamp,
     "eth_ucy_batch_rule": eth_ucy_batch_rule,
     "eth_ucy_guide_output": eth_ucy_guide_output,
+    "eth_ucy_simmf_guide_output": eth_ucy_simmf_guide_output,
     "eth_ucy_decoder_lab": eth_ucy_decoder_lab,
     "eth_ucy_ablation_wiring": lambda r: eth_ucy_ablation(r, "eth_ucy_seeds_wiring.json", "eth_ucy_seeds_wiring.json"),
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
