@@ -48,7 +48,7 @@ from simmf.metrics.displacement import min_ade, min_fde
 from simmf.model.batch import build_clique_batch
 from simmf.model.dynamics import DOUBLE_INTEGRATOR
 from simmf.model.encoders import NodeHistoryEncoder
-from simmf.model.policy import ClosedLoopPolicy
+from simmf.model.policy import ClosedLoopPolicy, guide_waypoint
 from simmf.scene.types import AgentType
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.training.data import SampleIndex
@@ -110,7 +110,7 @@ class Lab(nn.Module):
         wp, out = torch.zeros_like(v0), []
         for _ in range(self.horizon):
             raw, g = self.policy.guide_step(g, gates)
-            wp = wp + (v0 + raw) * self.dt if self.decoder == "guide_velocity_residual" else raw
+            wp = guide_waypoint(raw, wp, v0, self.dt, self.decoder.removeprefix("guide_"), 1.0, 1.0)
             out.append(wp)
         return torch.stack(out, 1).reshape(w, self.k, self.horizon, 2)
 

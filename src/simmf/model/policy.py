@@ -54,6 +54,17 @@ def gru_cell_update(cell: nn.GRUCell, gates_in: Tensor, h: Tensor) -> Tensor:
     return new + update * (h - new)  # (1 - update) * new + update * h
 
 
+def guide_waypoint(raw: Tensor, prev_wp: Tensor, v0: Tensor, dt: float, output: str, pos_scale: float,
+                   vel_scale: float) -> Tensor:
+    """The guide's output layer ``raw [R, 2]`` -> the step's waypoint ``[R, 2]`` (agent frame, m), by
+    ``PolicyConfig.guide_output``: ``raw * pos_scale`` (``"position"``, ScePT's) or, from the previous waypoint
+    ``prev_wp [R, 2]`` and the current velocity ``v0 [R, 2]`` (m/s), ``prev_wp + (v0 + raw * vel_scale) * dt``
+    (``"velocity_residual"``)."""
+    if output == "velocity_residual":
+        return prev_wp + (v0 + raw * vel_scale) * dt
+    return raw * pos_scale
+
+
 def ego_features(state: Tensor, speed: Tensor, pos_scale: float, vel_scale: float) -> Tensor:
     """``state [R, 5]`` (x, y, heading, vx, vy), ``speed [R]`` -> ``[R, 7]``."""
     return torch.cat(

@@ -72,7 +72,7 @@ from simmf.model.latent import (
     score_assignments,
     select_beam_by,
 )
-from simmf.model.policy import ClosedLoopPolicy, ego_features
+from simmf.model.policy import ClosedLoopPolicy, ego_features, guide_waypoint
 from simmf.scene.types import AgentType
 
 NEG_INF = float("-inf")
@@ -609,13 +609,12 @@ class SIMMF(nn.Module):
             g = self.policy.guide_initial_state(guide.x[agent], F.one_hot(z_u, k).to(guide.x.dtype))  # [U', Hg]
         else:
             g = guide.g[parent]
-        residual = self.config.policy.guide_output == "velocity_residual"
-        wp, v0, dt = guide.last_wp[parent], guide.v0[agent], self.config.time.dt  # [U', 2], [U', 2]
+        wp, v0 = guide.last_wp[parent], guide.v0[agent]  # [U', 2], [U', 2]
         out = []
         for _ in range(num_steps):
             raw, g = self.policy.guide_step(g, gates_in)
-            # the waypoint itself (ScePT's), or the integral of a velocity offset from v_0 (velocity_residual)
-            wp = wp + (v0 + raw * self.vel_scale) * dt if residual else raw * self.pos_scale
+            wp = guide_waypoint(raw, wp, v0, self.config.time.dt, self.config.policy.guide_output, self.pos_scale,
+                                self.vel_scale)
             out.append(wp)
         row_of = row_of.reshape(z_a.shape)
         waypoints = torch.stack(out, 1) if out else ctx.new_zeros((pairs.numel(), 0, 2))  # [U', L, 2]
