@@ -224,7 +224,7 @@ def export(
     dataset: Annotated[str | None, typer.Option(help="adapter name of the training data to record (default: "
                                                      "from the checkpoint or its data.root manifest)")] = None,
     mode_selection: Annotated[str | None, typer.Option(help="store this inference joint-mode selection: hamming "
-                                                            "(ScePT's), coverage or prefix")] = None,
+                                                            "(ScePT's), coverage, prefix or endpoints")] = None,
     selection_pool: Annotated[int | None, typer.Option(help="store this selection pool (candidates scanned)")] = None,
 ) -> None:
     """Strip a training checkpoint to what the Predictor needs (weights + configs + versions + the
@@ -247,8 +247,9 @@ def evaluate(
     modes: Annotated[int, typer.Option(help="modes per clique (N)")] = 10,
     baselines: Annotated[str, typer.Option(help="comma list of kinematic baselines (cv, ctrv) or ''")] = "cv,ctrv",
     pictures: Annotated[int, typer.Option(help="scene pictures to draw")] = 3,
-    mode_selection: Annotated[str | None, typer.Option(help="joint-mode selection at inference: hamming (ScePT's), "
-                                                            "coverage or prefix (default: each checkpoint's)")] = None,
+    mode_selection: Annotated[str | None, typer.Option(help="joint-mode selection at inference: hamming "
+                                                            "(ScePT's), coverage, prefix or endpoints (default: each "
+                                                            "checkpoint's)")] = None,
     selection_pool: Annotated[int | None, typer.Option(help="best-ranked candidates the selection scans")] = None,
 ) -> None:
     """Evaluate checkpoints and baselines: report.md + metrics.json + plots + scene pictures."""
@@ -377,7 +378,7 @@ def benchmark(
     results: Annotated[Path | None, typer.Option(help="merge one record per number into this results JSON "
                                                       "(e.g. results/eth_ucy.json)")] = None,
     mode_selection: Annotated[str | None, typer.Option(help="eth-ucy: inference joint-mode selection, hamming "
-                                                            "(ScePT's), coverage or prefix (default: "
+                                                            "(ScePT's), coverage, prefix or endpoints (default: "
                                                             "checkpoint's)")] = None,
     selection_pool: Annotated[int | None, typer.Option(help="eth-ucy: best-ranked candidates the mode selection "
                                                             "scans (default: the checkpoint's)")] = None,
@@ -419,8 +420,9 @@ def diagnose_latents_cmd(
     modes: Annotated[int, typer.Option(help="top-N modes for the endpoint spread")] = 5,
     seed: Annotated[int, typer.Option(help="sampling seed")] = 0,
     out: Annotated[Path | None, typer.Option(help="write latents.json and modes.png here")] = None,
-    mode_selection: Annotated[str | None, typer.Option(help="joint-mode selection at inference: hamming (ScePT's) "
-                                                            "coverage or prefix (default: the checkpoint's)")] = None,
+    mode_selection: Annotated[str | None, typer.Option(help="joint-mode selection at inference: hamming "
+                                                            "(ScePT's), coverage, prefix or endpoints (default: the "
+                                                            "checkpoint's)")] = None,
     selection_pool: Annotated[int | None, typer.Option(help="best-ranked candidates the selection scans")] = None,
 ) -> None:
     """Do the latents carry modes? Prior entropy and KL per latent step, top-N endpoint spread, and how far

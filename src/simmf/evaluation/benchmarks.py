@@ -109,8 +109,8 @@ SCEPT_ORIGINAL_SCORED_AGENTS: dict[str, int] = {"zara1": 2356, "eth": 364}
 
 #: best-of-N values scored by the ETH/UCY benchmark (N = 20 is the protocol's headline).
 ETH_UCY_NUM_SAMPLES: tuple[int, ...] = (1, 5, 20)
-#: the best-of-N decoded on their own with ``decode_per_n`` (best of 1 and 20 are read from the 20-mode decode)
-_PER_N: tuple[int, ...] = (5,)
+#: the best-of-N decoded on their own with ``decode_per_n`` (best of 20 is read from the 20-mode decode)
+_PER_N: tuple[int, ...] = (1, 5)
 
 
 def _threads() -> int:
@@ -195,11 +195,12 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
     nothing: seeds as parallel processes, then one call with ``reuse_checkpoints`` scores them all.
 
     Inference switches (no retraining; see :meth:`SIMMF.with_mode_selection`): ``mode_selection``
-    (``"hamming"``, ScePT's rule, or ``"coverage"``) and ``selection_pool`` (candidates scanned) override
-    the checkpoints' ``latent.eval_selection`` / ``eval_pool``; ``decode_per_n`` decodes ``N`` joint modes
-    for each best-of-``N`` (ScePT's evaluation repeats its run per ``N``) instead of ranking the 20 decoded
-    modes by probability and keeping the first ``N`` (best of 1 and of 20 are read from the 20-mode decode
-    either way)."""
+    (``"hamming"``, ScePT's rule, ``"coverage"``, ``"prefix"`` or ``"endpoints"``) and ``selection_pool``
+    (candidates scanned) override the checkpoints' ``latent.eval_selection`` / ``eval_pool``; ``decode_per_n``
+    decodes ``N`` joint modes for each best-of-``N`` with ``N`` = 1 and 5 (ScePT's evaluation repeats its run
+    per ``N``) instead of ranking the 20 decoded modes by probability and keeping the first ``N`` (best of 20
+    is read from the 20-mode decode either way). The ``"endpoints"`` rule needs it: its best of ``N`` is the
+    first ``N`` picks, not the ``N`` most probable of 20."""
     from simmf.evaluation.results import from_seeds, merge_records
     from simmf.sources.preprocess import preprocess
 

@@ -128,7 +128,12 @@ class LatentConfig:
     that gives the most agents an own latent sequence none of the picked modes gave them (see
     :func:`simmf.model.latent.select_beam_by`), and ``"prefix"`` the one that gives the most agents a new
     own latent at the earliest latent step (per-second latents); ``eval_pool`` is how many best-ranked candidates the
-    selection scans (0: ``max(3 N, N + 8)``; ScePT scans every assignment).
+    selection scans (0: ``max(3 N, N + 8)``; ScePT scans every assignment). ``"endpoints"`` selects in
+    trajectory space instead: the beam (ScePT's Hamming rule) decodes ``max(N, eval_pool or max(3 N, N + 8))``
+    joint hypotheses, and of those the prior-weighted medoid of the endpoints is taken first, then each time
+    the one whose endpoints are farthest from the picks so far (:func:`simmf.model.latent.select_by_endpoints`).
+    The modes come in that order with their prior probabilities renormalised over the picks, so the best of
+    ``n < N`` by that rule is an ``n``-mode prediction (the first ``n`` picks), not the ``n`` most probable.
     Training decodes ``train_modes`` ranked + ``train_random_modes`` random hypotheses; ``train_rank``
     ranks them by the ``"posterior"`` (default) or, like ScePT, the ``"prior"``.
 
@@ -426,8 +431,8 @@ def validate(cfg: ModelConfig) -> None:
              "must allow at least a single agent (>= num_categories)")
     _require(la.gibbs_chains >= 1 and la.gibbs_sweeps >= 1, "latent.gibbs_chains", "chains and sweeps >= 1")
     _require(la.min_hamming >= 0, "latent.min_hamming", "must be >= 0")
-    _require(la.eval_selection in ("hamming", "coverage", "prefix"), "latent.eval_selection",
-             "must be 'hamming', 'coverage' or 'prefix'")
+    _require(la.eval_selection in ("hamming", "coverage", "prefix", "endpoints"), "latent.eval_selection",
+             "must be 'hamming', 'coverage', 'prefix' or 'endpoints'")
     _require(la.eval_pool >= 0, "latent.eval_pool", "must be >= 0")
     _require(la.beam_width >= 0, "latent.beam_width", "must be >= 0 (0: the number of requested modes)")
     _require(la.train_modes >= 1, "latent.train_modes", "must be >= 1")

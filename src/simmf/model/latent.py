@@ -324,6 +324,61 @@ def _finish_selection(rank: Tensor, top_i: Tensor, picks: np.ndarray, oks: np.nd
         return idx, okt
 
 
+#: The trajectory-space rule of the final joint-mode selection (``LatentConfig.eval_selection``), on top of
+#: the latent-space rules of :data:`SELECTION_RULES` (which the beam then uses with ScePT's Hamming rule).
+ENDPOINT_SELECTION = "endpoints"
+
+
+def select_by_endpoints(endpoints: Tensor, clique_of: Tensor, score: Tensor, num: int) -> Tensor:
+    """Farthest-point selection of ``num`` joint modes per clique in trajectory space (no gradient).
+
+    ``endpoints [A, B, 2]``: each agent's final position under each of its clique's ``B`` decoded hypotheses
+    (m, in any frame fixed per agent: only distances between one agent's endpoints are used);
+    ``clique_of [A]`` the clique of each agent; ``score [C, B]`` the hypotheses' log probabilities (``-inf``:
+    invalid). The distance between two joint modes is the mean over the clique's agents of their endpoint
+    distances. The first pick is the prior-weighted medoid: the valid hypothesis with the smallest expected
+    distance to the others under their prior probabilities (renormalised over the valid ones); each next one
+    is the valid hypothesis farthest (largest distance to its nearest pick) from those taken. Ties go to the
+    more likely. With a near-uniform prior the most likely modes are an arbitrary subset; the medoid is the
+    hypotheses' consensus, and the farthest points cover where else the clique may end.
+
+    Returns indices ``[C, min(num, B)]`` into ``B`` in pick order; once a clique has no valid hypothesis
+    left, its remaining slots hold invalid ones (score ``-inf``)."""
+    if num < 1:
+        raise ValueError(f"select_by_endpoints: num must be >= 1, got {num}")
+    c, b = score.shape
+    if endpoints.shape[:2] != (clique_of.shape[0], b) or endpoints.shape[-1] != 2:
+        raise ValueError(f"select_by_endpoints: endpoints must be [A, {b}, 2] for {clique_of.shape[0]} agents, "
+                         f"got {tuple(endpoints.shape)}")
+    with torch.no_grad():
+        order = torch.argsort(score, dim=1, descending=True, stable=True)  # rank order: argmax ties -> likelier
+        end = torch.gather(endpoints.to(torch.float32), 1, order[clique_of][..., None].expand(-1, -1, 2))
+        dist = torch.zeros((c, b, b), dtype=end.dtype, device=end.device)
+        dist.index_add_(0, clique_of, torch.cdist(end, end))  # [C, B, B] summed over each clique's agents
+        size = torch.bincount(clique_of, minlength=c).clamp(min=1).to(end.dtype)
+        dist /= size[:, None, None]
+        valid = torch.isfinite(score.gather(1, order))
+        rows = torch.arange(c, device=score.device)
+        n = min(num, b)
+        # [C, B] prior over the valid ones (-inf scores give 0; a clique without any gives NaN -> 0)
+        prior = torch.softmax(score.gather(1, order), dim=1).nan_to_num(0.0)
+        expected = (dist * prior[:, None, :].to(dist.dtype)).sum(-1)  # [C, B] expected distance to the others
+        first = torch.where(valid, expected, torch.full_like(expected, float("inf"))).argmin(1)  # ties: likelier
+        picks = torch.zeros((c, n), dtype=torch.int64, device=score.device)
+        picks[:, 0] = first
+        free = torch.ones((c, b), dtype=torch.bool, device=score.device)
+        free[rows, first] = False
+        nearest = dist[rows, first].clone()  # [C, B] distance of each hypothesis to its nearest pick
+        for w in range(1, n):
+            # valid free ones by distance (>= 0); then free invalid ones (-1) so that the slot stays invalid
+            key = torch.where(free & valid, nearest, torch.where(free, -1.0, -2.0))
+            pick = key.argmax(1)
+            picks[:, w] = pick
+            free[rows, pick] = False
+            nearest = torch.minimum(nearest, dist[rows, pick])
+        return order.gather(1, picks)
+
+
 # --------------------------------------------------------------------------------------------- potentials
 def mlp(sizes: list[int], dropout: float = 0.0) -> nn.Module:
     """``Linear -> ReLU (-> Dropout) -> ... -> Linear`` with every layer registered (identity for one size)."""

@@ -63,6 +63,7 @@ from simmf.model.batch import EDGE_FEATURES, CliqueBatch
 from simmf.model.config import ModelConfig, validate
 from simmf.model.encoders import EdgeHistoryEncoder, FutureEncoder, MapEncoder, NodeHistoryEncoder
 from simmf.model.latent import (
+    ENDPOINT_SELECTION,
     FactorPotentials,
     enumerate_log_potentials,
     first_occurrence,
@@ -71,6 +72,7 @@ from simmf.model.latent import (
     restricted_log_probs,
     score_assignments,
     select_beam_by,
+    select_by_endpoints,
 )
 from simmf.model.policy import ClosedLoopPolicy, ego_features, guide_waypoint
 from simmf.scene.types import AgentType
@@ -267,8 +269,8 @@ class SIMMF(nn.Module):
     # ------------------------------------------------------------------ encoding
     def with_mode_selection(self, rule: str, pool: int | None = None) -> SIMMF:
         """Choose the inference-time joint-mode selection (``latent.eval_selection``: ``"hamming"``, ScePT's,
-        ``"coverage"`` or ``"prefix"``; ``pool``: ``latent.eval_pool``) of this model in place and return it. Only which
-        modes are decoded at inference changes: no weight, and nothing of training."""
+        ``"coverage"``, ``"prefix"`` or ``"endpoints"``; ``pool``: ``latent.eval_pool``) of this model in place and
+        return it. Only which modes are decoded at inference changes: no weight, and nothing of training."""
         la = dataclasses.replace(self.config.latent, eval_selection=rule,
                                  eval_pool=self.config.latent.eval_pool if pool is None else int(pool))
         cfg = dataclasses.replace(self.config, latent=la)
@@ -330,6 +332,7 @@ class SIMMF(nn.Module):
         ``latent.train_rank``) says which ranks the beam (prediction always ranks by the prior)."""
         cfg = self.config
         rank_by = cfg.latent.train_rank if rank_by is None else rank_by
+        by_endpoints = cfg.latent.eval_selection == ENDPOINT_SELECTION  # the beam runs ScePT's rule then
         dev = x_all.device
         k = cfg.latent.num_categories
         t_len, seg_len, n_seg = cfg.time.horizon_steps, cfg.steps_per_latent, cfg.num_latent_steps
@@ -404,7 +407,7 @@ class SIMMF(nn.Module):
             z_of = functools.partial(self._candidate_z, digit_pow=digit_pow, k=k, nmax=nmax, gibbs=gibbs)
             seq_of = functools.partial(self._candidate_seq, prefix=prefix, qmax=qmax, z_of=z_of)
             idx, ok = select_beam_by(rank.detach(), seq_of, width, cfg.latent.min_hamming, num_random, self.generator,
-                                     rule="hamming" if train else cfg.latent.eval_selection,
+                                     rule="hamming" if train or by_endpoints else cfg.latent.eval_selection,
                                      pool_size=0 if train else cfg.latent.eval_pool, slots=nmax)
             parent, qi = idx // qmax, idx % qmax
             neg = x.new_tensor(NEG_INF)
@@ -851,17 +854,23 @@ class SIMMF(nn.Module):
     def predict(self, batch: CliqueBatch, num_modes: int = 10) -> Prediction:
         """The ``num_modes`` most likely joint latent sequences per clique (beam search over latent steps,
         Hamming-diverse) decoded to world-frame trajectories, with probabilities normalised over the
-        returned set (see :class:`Prediction`)."""
+        returned set (see :class:`Prediction`). With ``latent.eval_selection: endpoints`` they are instead
+        picked from a larger beam by endpoint diversity, in pick order (see :class:`LatentConfig`)."""
         if num_modes < 1:
             raise ValueError(f"predict: num_modes must be >= 1, got {num_modes}")
         cfg = self.config
         if batch.num_cliques == 0:
             return self._empty_prediction(batch, num_modes)
         x, e_edges = self.encode(batch)
-        width = max(num_modes, cfg.latent.beam_width)
+        by_endpoints = cfg.latent.eval_selection == ENDPOINT_SELECTION
+        pool = (cfg.latent.eval_pool or max(3 * num_modes, num_modes + 8)) if by_endpoints else 0
+        width = max(num_modes, cfg.latent.beam_width, pool)
         dec = self._decode(batch, x, e_edges, width, 0, train=False)
         score = dec.score_p  # [C, B]
-        order = torch.argsort(score, dim=1, descending=True, stable=True)[:, :num_modes]
+        if by_endpoints:  # [C, N] in pick order: the most likely, then the farthest from those before
+            order = select_by_endpoints(dec.traj[:, :, -1, :2], dec.clique_of, score, num_modes)
+        else:
+            order = torch.argsort(score, dim=1, descending=True, stable=True)[:, :num_modes]
         top = score.gather(1, order)
         nm = order.shape[1]
         valid = torch.isfinite(top)
