@@ -240,15 +240,24 @@ def _compare_seeded(arms: tuple[tuple[str, list[Record]], tuple[str, list[Record
             if one is not None:
                 lines.append(f"| {split} | {label} | {one.train_steps} | {len(one.seeds)} | "
                              + " | ".join(_pair(recs, n, {"split": split}) for n in (1, 5, 20)) + " |")
-        for n in (1, 5, 20):
-            for metric in (f"min_ade_{n}", f"min_fde_{n}"):
-                a, b = _one(ra, split=split, metric=metric), _one(rb, split=split, metric=metric)
-                if a is None or b is None:
-                    continue
-                gap, spread = a.value - b.value, _combined_std(a, b)
-                word = (f"{la} better" if gap < 0 else f"{lb} better") if abs(gap) > spread else "within noise"
-                verdicts.append(f"{split} {metric}: {word} ({gap:+.3f} m; combined std {spread:.3f})")
+        verdicts += _verdicts(split, (la, ra), (lb, rb))
     return "\n".join(lines) + "\n\n" + "; ".join(verdicts) + "."
+
+
+def _verdicts(split: str, a_arm: tuple[str, list[Record]], b_arm: tuple[str, list[Record]]) -> list[str]:
+    """Per best-of-N metric of ``split``: which of two seeded arms is better, only where the gap exceeds the
+    combined std (:func:`_combined_std`), else "within noise"."""
+    (la, ra), (lb, rb) = a_arm, b_arm
+    out = []
+    for n in (1, 5, 20):
+        for metric in (f"min_ade_{n}", f"min_fde_{n}"):
+            a, b = _one(ra, split=split, metric=metric), _one(rb, split=split, metric=metric)
+            if a is None or b is None:
+                continue
+            gap, spread = a.value - b.value, _combined_std(a, b)
+            word = (f"{la} better" if gap < 0 else f"{lb} better") if abs(gap) > spread else "within noise"
+            out.append(f"{split} {metric}: {word} ({gap:+.3f} m; combined std {spread:.3f})")
+    return out
 
 
 def _compare_files(results: Path, a: tuple[str, str], b: tuple[str, str], splits: tuple[str, ...] = ("zara1",),
@@ -354,12 +363,63 @@ def eth_ucy_guide_output(results: Path) -> str:
 
 
 def eth_ucy_simmf_guide_output(results: Path) -> str:
-    """simmf, 250 steps on zara1, 3 seeds (the 250-step runs' batch rule): ScePT's waypoint guide (the simmf arm of
-    ``results/diagnostics/eth_ucy_seeds_wiring.json``) against ``policy.guide_output=velocity_residual``
+    """simmf, 250 steps on zara1 and eth, 3 seeds (the 250-step runs' batch rule): ScePT's waypoint guide (the simmf
+    arm of ``results/diagnostics/eth_ucy_seeds_wiring.json``) against ``policy.guide_output=velocity_residual``
     (``results/diagnostics/eth_ucy_simmf_guide_velocity_residual.json``)."""
     return _compare_files(results, ("guide outputs the waypoints (ScePT's)", "eth_ucy_seeds_wiring.json"),
                           ("guide outputs velocity offsets from v0, integrated",
-                           "eth_ucy_simmf_guide_velocity_residual.json"), splits=("zara1",), method="simmf")
+                           "eth_ucy_simmf_guide_velocity_residual.json"), splits=("zara1", "eth"), method="simmf")
+
+
+#: The full-budget checkpoints (1,274 steps, 3 seeds) under both inference selections: (label, short label, file
+#: in ``results/diagnostics``, method). The endpoint-selection file is written by ``--mode-selection endpoints
+#: --selection-pool 64 --decode-per-n --reuse-checkpoints`` on the same checkpoints.
+ENDPOINT_ARMS = (
+    ("scept preset, ScePT's selection (most likely, Hamming-diverse)", "scept, ScePT's selection",
+     "eth_ucy_cal_batch_rule.json", "scept"),
+    ("scept preset, endpoint selection", "scept, endpoints", "eth_ucy_endpoints.json", "scept"),
+    ("simmf, ScePT's selection", "simmf, ScePT's selection", "eth_ucy_simmf_full_wiring.json", "simmf"),
+    ("simmf, endpoint selection", "simmf, endpoints", "eth_ucy_endpoints.json", "simmf"),
+)
+#: Pairs of :data:`ENDPOINT_ARMS` (indices) with a verdict per metric.
+ENDPOINT_PAIRS = ((3, 1), (1, 0), (3, 2))
+
+
+def eth_ucy_endpoint_selection(results: Path) -> str:
+    """Best of 1 / 5 / 20 of the full-budget scept and simmf checkpoints under ScePT's joint-mode selection and
+    under the endpoint selection (:data:`ENDPOINT_ARMS`), with the original ScePT's numbers and verdicts for
+    :data:`ENDPOINT_PAIRS`."""
+    arms: list[tuple[str, str, list[Record]]] = []
+    for label, short, name, method in ENDPOINT_ARMS:
+        path = results / "diagnostics" / name
+        recs = [r for r in read_records(path) if r.method == method and r.modes == "joint" and not r.curve
+                and r.split in SCEPT_ORIGINAL_ETH_UCY] if path.is_file() else []
+        if not recs:
+            return "- Not run yet."
+        arms.append((label, short, recs))
+    lines = ["| split | arm | steps | seeds | N = 1 minADE / minFDE | N = 5 | N = 20 |",
+             "|---|---|---|---|---|---|---|"]
+    notes = []
+    for split in sorted({r.split for _, _, recs in arms for r in recs}, key=lambda sp: (sp != "zara1", sp)):
+        for label, _, recs in arms:
+            one = _one(recs, split=split, metric="min_fde_20")
+            if one is not None:
+                lines.append(f"| {split} | {label} | {one.train_steps} | {len(one.seeds)} | "
+                             + " | ".join(_pair(recs, n, {"split": split}) for n in (1, 5, 20)) + " |")
+        orig = SCEPT_ORIGINAL_ETH_UCY[split]
+        lines.append(f"| {split} | original ScePT (its code, one run) | 1274 | 1 | "
+                     + " | ".join(f"{orig[n][0]:.3f} / {orig[n][1]:.3f}" for n in (1, 5, 20)) + " |")
+        for i, j in ENDPOINT_PAIRS:
+            notes.append("; ".join(_verdicts(split, (arms[i][1], arms[i][2]), (arms[j][1], arms[j][2]))))
+        for _, short, recs in (arms[1], arms[3]):
+            rel = []
+            for n in (1, 5, 20):
+                a, f = _one(recs, split=split, metric=f"min_ade_{n}"), _one(recs, split=split, metric=f"min_fde_{n}")
+                if a is not None and f is not None:
+                    da, df = 100 * (a.value / orig[n][0] - 1), 100 * (f.value / orig[n][1] - 1)
+                    rel.append(f"N = {n} {da:+.0f} % / {df:+.0f} %")
+            notes.append(f"{split}, {short} against the original ScePT (minADE / minFDE): " + ", ".join(rel))
+    return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}." for n in notes)
 
 
 #: ``scripts/eth_ucy_decoder_lab.py``: K-mode winner-takes-all decoders on one agent's history, no full model.
@@ -921,6 +981,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_guide_output": eth_ucy_guide_output,
     "eth_ucy_simmf_guide_output": eth_ucy_simmf_guide_output,
     "eth_ucy_decoder_lab": eth_ucy_decoder_lab,
+    "eth_ucy_endpoint_selection": eth_ucy_endpoint_selection,
     "eth_ucy_ablation_wiring": lambda r: eth_ucy_ablation(r, "eth_ucy_seeds_wiring.json", "eth_ucy_seeds_wiring.json"),
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,

@@ -75,12 +75,32 @@ def test_nuscenes_mini_splits_are_the_official_mini_scenes() -> None:
 def test_per_n_decodes_replace_the_best_of_n_of_their_forecaster() -> None:
     from simmf.evaluation.benchmarks import _Inference, _merge_per_n
 
-    res = {"a": {"min_ade_5": 1.0, "min_fde_5": 2.0, "min_ade_20": 0.5}, "a/5": {"min_ade_5": 0.8, "min_fde_5": 1.5},
+    res = {"a": {"min_ade_5": 1.0, "min_fde_5": 2.0, "min_ade_20": 0.5, "collision_rate": 0.2},
+           "a/5": {"min_ade_5": 0.8, "min_fde_5": 1.5, "min_ade_20": 9.0, "collision_rate": 9.0},
+           "a/1": {"min_ade_1": 0.9, "collision_rate": 0.1, "collision_rate_weighted": 9.0, "fde1@1s": 0.3},
            "cv": {"min_ade_5": 3.0}}
     _merge_per_n(res, _Inference())
     assert "a/5" in res  # off: untouched
     _merge_per_n(res, _Inference(decode_per_n=True))
-    assert res == {"a": {"min_ade_5": 0.8, "min_fde_5": 1.5, "min_ade_20": 0.5}, "cv": {"min_ade_5": 3.0}}
+    # only what the N best modes define comes from the N-mode decode: best of N (N = 5), the top-1 world (N = 1)
+    assert res == {"a": {"min_ade_5": 0.8, "min_fde_5": 1.5, "min_ade_20": 0.5, "collision_rate": 0.1,
+                         "min_ade_1": 0.9, "fde1@1s": 0.3}, "cv": {"min_ade_5": 3.0}}
+
+
+def test_metric_at_n_names_the_metrics_of_the_best_n_modes() -> None:
+    from simmf.evaluation.evaluator import merge_per_n, metric_at_n
+
+    assert metric_at_n("min_ade_5", 5) and metric_at_n("miss_rate_av2_10", 10) and metric_at_n("mac_3", 3)
+    assert not metric_at_n("min_ade_5", 1) and not metric_at_n("min_ade_10", 1) and not metric_at_n("_5", 5)
+    assert metric_at_n("fde3@4s", 3) and not metric_at_n("fde3@4s", 1) and metric_at_n("fde1@2s", 1)
+    assert metric_at_n("collision_rate_excl_gt", 1) and not metric_at_n("collision_rate_weighted", 1)
+    assert not metric_at_n("num_modes", 1) and not metric_at_n("seconds_per_sample", 1)
+    res = {"m": {"min_ade_3": 2.0, "by_type": {"vehicle": {"min_ade_3": 2.0, "agents": 4}}},
+           "m/3": {"min_ade_3": 1.0, "by_type": {"vehicle": {"min_ade_3": 1.0, "agents": 4}}}}
+    merge_per_n(res)
+    assert res == {"m": {"min_ade_3": 1.0, "by_type": {"vehicle": {"min_ade_3": 1.0, "agents": 4}}}}
+    with pytest.raises(ValueError, match="no base forecaster"):
+        merge_per_n({"x/5": {}})
 
 
 def test_unknown_benchmark_is_a_clear_error(tmp_path: Path) -> None:
@@ -181,8 +201,8 @@ def test_eth_ucy_benchmark_end_to_end_seeds_records_and_reuse(tmp_path: Path) ->
     assert r2["training"]["scept#s0"]["reused"] and r2["training"]["scept#s0"]["steps"] == 2  # not retrained
     assert set(r2["results"]) == {"scept#s0", "constant_velocity"}
     assert r2["results"]["scept#s0"]["min_ade_20"] == pytest.approx(r["scept#s0"]["min_ade_20"])
-    # inference switches on the same checkpoint: N = 5 decoded on its own, coverage selection; the records
-    # take best of 5 from the 5-mode decode and best of 1 / 20 from the 20-mode one
+    # inference switches on the same checkpoint: N = 1 and 5 decoded on their own, coverage selection; the
+    # records take best of 1 and 5 from those decodes and best of 20 from the 20-mode one
     per_n = tmp_path / "per_n.json"
     cov = run_eth_ucy(root, tmp_path, ["hotel"], ["scept"], ["trainer.max_steps=50"], progress=False,
                       max_eval_samples=20, per_agent_modes=False, reuse_checkpoints=True, mode_selection="coverage",

@@ -208,6 +208,21 @@ def test_cli_evaluate_mode_selection_switch(trained: Path, dataset: Path, tmp_pa
     r = runner.invoke(app, ["evaluate", "--checkpoint", ck, "--data", str(dataset), "--out", str(tmp_path / "x"),
                             "--mode-selection", "nms"])
     assert r.exit_code == 2 and "eval_selection" in r.output
+    # the endpoint selection with best of 1 and 2 from their own decodes: the 1-mode decode's only mode is the
+    # 4-mode decode's first pick (the same pool), so best of 1 equals the first mode's error either way
+    for name, extra in (("ep", ["--decode-per-n", "1,2"]), ("ep_one", [])):
+        r = runner.invoke(app, ["evaluate", "--checkpoint", ck, "--data", str(dataset), "--out", str(tmp_path / name),
+                                "--max-samples", "3", "--pictures", "1", "--baselines", "cv", "--modes", "4",
+                                "--mode-selection", "endpoints", "--selection-pool", "16", *extra])
+        assert r.exit_code == 0, r.output
+        got[name] = json.loads((tmp_path / name / "metrics.json").read_text())["results"]
+    assert set(got["ep"]) == {"simmf", "constant_velocity"}  # the N-mode decodes are folded into their model
+    ep = got["ep"]["simmf"]
+    assert ep["min_ade_1"] >= ep["min_ade_2"] - 1e-9 >= ep["min_ade_5"] - 2e-9  # best of 5 = of all 4 modes
+    assert ep["min_ade_5"] == pytest.approx(got["ep_one"]["simmf"]["min_ade_5"])  # all 4: the same decode
+    r = runner.invoke(app, ["evaluate", "--checkpoint", ck, "--data", str(dataset), "--out", str(tmp_path / "x"),
+                            "--modes", "4", "--decode-per-n", "1,4"])
+    assert r.exit_code == 2 and "--decode-per-n" in r.output and "1..3" in r.output
 
 
 def test_compatibility_warnings_name_the_recorded_dataset_dt_and_types() -> None:

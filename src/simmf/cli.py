@@ -251,15 +251,25 @@ def evaluate(
                                                             "(ScePT's), coverage, prefix or endpoints (default: each "
                                                             "checkpoint's)")] = None,
     selection_pool: Annotated[int | None, typer.Option(help="best-ranked candidates the selection scans")] = None,
+    decode_per_n: Annotated[str, typer.Option(help="comma list of N (< --modes) whose best-of-N metrics come from "
+                                                   "an N-mode decode of each model, as ScePT's evaluation (the "
+                                                   "endpoints selection needs it), e.g. 1,3,5")] = "",
 ) -> None:
     """Evaluate checkpoints and baselines: report.md + metrics.json + plots + scene pictures."""
     _require_positive(stride=stride, modes=modes, max_samples=max_samples)
     from simmf.evaluation.evaluator import evaluate as run
+    from simmf.evaluation.evaluator import merge_per_n, per_n_name
     from simmf.evaluation.forecasters import Forecaster, KinematicForecaster, ModelForecaster
     from simmf.evaluation.report import write_report
     from simmf.sources.dataset_dir import DatasetDir
     from simmf.training.checkpoint import load_checkpoint
 
+    try:
+        per_n = sorted({int(x) for x in decode_per_n.split(",") if x.strip()})
+    except ValueError:
+        raise ValueError(f"--decode-per-n: expected a comma list of integers, got {decode_per_n!r}") from None
+    if any(not 1 <= n < modes for n in per_n):
+        raise ValueError(f"--decode-per-n: every N must be in 1..{modes - 1} (below --modes), got {per_n}")
     ds = DatasetDir(data)
     fcs: list[Forecaster] = []
     hist = horizon = None
@@ -271,12 +281,15 @@ def evaluate(
         if any(f.name == name for f in fcs):
             name = f"{name}_{len(fcs)}"
         fcs.append(ModelForecaster(model, tc.clique_config(), modes, name=name))
+        fcs.extend(ModelForecaster(model, tc.clique_config(), n, name=per_n_name(name, n)) for n in per_n)
         hist, horizon = model.config.time.history_frames, model.config.time.horizon_steps
     if hist is None or horizon is None:
         raise ValueError("give at least one --checkpoint")
     for b in [x for x in baselines.split(",") if x.strip()]:
         fcs.append(KinematicForecaster(b.strip(), horizon, hist))
     ev = run(fcs, ds, split, hist, horizon, stride, max_samples, keep_samples=pictures)
+    merge_per_n(ev["results"])
+    ev["examples"] = [(sid, t, {k: v for k, v in ex.items() if k in ev["results"]}) for sid, t, ex in ev["examples"]]
     path = write_report(ev, out, ds)
     typer.echo(f"wrote {path}")
 

@@ -32,7 +32,7 @@ from simmf.evaluation.ablation import (
     run_seeded_ablation,
     variant_config,
 )
-from simmf.evaluation.evaluator import evaluate
+from simmf.evaluation.evaluator import evaluate, merge_per_n, per_n_name
 from simmf.evaluation.forecasters import Forecaster, KinematicForecaster, ModelForecaster
 from simmf.evaluation.report import fmt, markdown_table, plot_grouped_bars, write_json, write_report
 from simmf.scene.cache import atomic_write_bytes
@@ -326,20 +326,15 @@ def _joint_forecasters(model: SIMMF, joint: CliqueConfig, name: str, inf: _Infer
         model.with_mode_selection(inf.mode_selection or model.config.latent.eval_selection, inf.selection_pool)
     fcs: list[Forecaster] = [ModelForecaster(model, joint, 20, name)]
     if inf.decode_per_n:
-        fcs.extend(ModelForecaster(model, joint, n, f"{name}/{n}") for n in _PER_N)
+        fcs.extend(ModelForecaster(model, joint, n, per_n_name(name, n)) for n in _PER_N)
     return fcs
 
 
 def _merge_per_n(results: dict[str, dict[str, Any]], inf: _Inference) -> None:
     """With ``decode_per_n``: each main forecaster's best-of-N metrics taken from its own N-mode decode (whose
     results entry is then dropped), so that every later step reads one entry per forecaster."""
-    if not inf.decode_per_n:
-        return
-    for name in [k for k in results if "/" in k]:
-        base, n = name.rsplit("/", 1)
-        extra = results.pop(name)
-        for m in ("ade", "fde"):
-            results[base][f"min_{m}_{n}"] = extra[f"min_{m}_{n}"]
+    if inf.decode_per_n:
+        merge_per_n(results)
 
 
 def _learning_curve(v: str, cfg: TrainConfig, steps: Sequence[tuple[int, Path]], ds: DatasetDir, hist: int,

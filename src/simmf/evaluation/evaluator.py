@@ -34,7 +34,44 @@ from simmf.scene.scene import Scene
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.training.data import SampleIndex
 
-__all__ = ["FDE_HORIZONS_S", "NUM_SAMPLES", "EvalArrays", "Protocol", "evaluate", "score"]
+__all__ = ["FDE_HORIZONS_S", "NUM_SAMPLES", "EvalArrays", "Protocol", "evaluate", "merge_per_n", "per_n_name",
+           "score"]
+
+#: Separates a forecaster's name from the N of its own N-mode decode (``"simmf/5"``; see :func:`merge_per_n`).
+PER_N_SEP = "/"
+#: Metrics of the single most likely world, read from the one-mode decode by :func:`merge_per_n`.
+_TOP1_METRICS = ("collision_rate", "collision_rate_excl_gt", "collision_rate_gt")
+
+
+def per_n_name(name: str, n: int) -> str:
+    """The name of forecaster ``name``'s own ``n``-mode decode (merged back by :func:`merge_per_n`)."""
+    return f"{name}{PER_N_SEP}{n}"
+
+
+def metric_at_n(key: str, n: int) -> bool:
+    """Whether the metric ``key`` of an evaluation is defined by the best ``n`` modes: ``<metric>_<n>``
+    (best of N), ScePT's per-step ``fde3@<t>`` for ``n = 3`` and ``fde1@<t>`` plus the most likely world's
+    collision rates for ``n = 1``."""
+    base, _, tail = key.rpartition("_")
+    return ((tail == str(n) and bool(base)) or (n == 3 and key.startswith("fde3@"))
+            or (n == 1 and (key.startswith("fde1@") or key in _TOP1_METRICS)))
+
+
+def merge_per_n(results: dict[str, dict[str, Any]]) -> None:
+    """Fold each ``name/N`` entry of ``results`` (a forecaster's own N-mode decode, :func:`per_n_name`) into
+    ``results[name]``: every metric defined by its best ``N`` modes (:func:`metric_at_n`, per agent type too)
+    is replaced by the N-mode decode's value, and the entry is dropped. That is ScePT's evaluation, which
+    repeats its run per N; a mode selection whose best of N is not the N most probable of a larger decode
+    (``latent.eval_selection: endpoints``) needs it."""
+    for name in [k for k in results if PER_N_SEP in k]:
+        base, _, tail = name.rpartition(PER_N_SEP)
+        if base not in results or not tail.isdigit():
+            raise ValueError(f"merge_per_n: {name!r} has no base forecaster {base!r} or no N")
+        n, extra, into = int(tail), results.pop(name), results[base]
+        into.update({k: v for k, v in extra.items() if metric_at_n(k, n)})
+        for typ, vals in (extra.get("by_type") or {}).items():
+            into.setdefault("by_type", {}).setdefault(typ, {}).update(
+                {k: v for k, v in vals.items() if metric_at_n(k, n)})
 
 
 @dataclasses.dataclass
