@@ -410,7 +410,8 @@ def eth_ucy_endpoint_selection(results: Path) -> str:
         lines.append(f"| {split} | original ScePT (its code, one run) | 1274 | 1 | "
                      + " | ".join(f"{orig[n][0]:.3f} / {orig[n][1]:.3f}" for n in (1, 5, 20)) + " |")
         for i, j in ENDPOINT_PAIRS:
-            notes.append("; ".join(_verdicts(split, (arms[i][1], arms[i][2]), (arms[j][1], arms[j][2]))))
+            notes.append(f"**{split}, {arms[i][1]} against {arms[j][1]}**: "
+                         + "; ".join(_verdicts(split, (arms[i][1], arms[i][2]), (arms[j][1], arms[j][2]))))
         for _, short, recs in (arms[1], arms[3]):
             rel = []
             for n in (1, 5, 20):
@@ -418,7 +419,7 @@ def eth_ucy_endpoint_selection(results: Path) -> str:
                 if a is not None and f is not None:
                     da, df = 100 * (a.value / orig[n][0] - 1), 100 * (f.value / orig[n][1] - 1)
                     rel.append(f"N = {n} {da:+.0f} % / {df:+.0f} %")
-            notes.append(f"{split}, {short} against the original ScePT (minADE / minFDE): " + ", ".join(rel))
+            notes.append(f"**{split}, {short} against the original ScePT** (minADE / minFDE): " + ", ".join(rel))
     return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}." for n in notes)
 
 
