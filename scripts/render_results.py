@@ -260,14 +260,16 @@ def _verdicts(split: str, a_arm: tuple[str, list[Record]], b_arm: tuple[str, lis
     return out
 
 
-def _compare_files(results: Path, a: tuple[str, str], b: tuple[str, str], splits: tuple[str, ...] = ("zara1",),
+def _compare_files(results: Path, a: tuple[str, ...], b: tuple[str, ...], splits: tuple[str, ...] = ("zara1",),
                    method: str = "scept") -> str:
     """The ``method`` preset's joint-mode records of ``splits`` in two files of ``results/diagnostics``, each
-    ``(row label, file name)``, side by side with a verdict per metric (:func:`_compare_seeded`)."""
+    ``(row label, file name)`` or ``(row label, file name, method)``, side by side with a verdict per metric
+    (:func:`_compare_seeded`)."""
     arms = []
-    for label, name in (a, b):
+    for label, name, *own in (a, b):
         path = results / "diagnostics" / name
-        recs = [r for r in read_records(path) if r.method == method and r.modes == "joint" and not r.curve
+        want = own[0] if own else method
+        recs = [r for r in read_records(path) if r.method == want and r.modes == "joint" and not r.curve
                 and r.split in splits] if path.is_file() else []
         if not recs:
             return "- Not run yet."
@@ -421,6 +423,15 @@ def eth_ucy_endpoint_selection(results: Path) -> str:
                     rel.append(f"N = {n} {da:+.0f} % / {df:+.0f} %")
             notes.append(f"**{split}, {short} against the original ScePT** (minADE / minFDE): " + ", ".join(rel))
     return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}." for n in notes)
+
+
+def eth_ucy_guide_output_250(results: Path) -> str:
+    """simmf against the scept preset, both with ``policy.guide_output=velocity_residual``, 250 steps on zara1 and
+    eth, 3 seeds, the 250-step runs' batch rule (``eth_ucy_simmf_guide_velocity_residual.json`` and
+    ``eth_ucy_scept_guide_velocity_residual_250.json`` in ``results/diagnostics``)."""
+    return _compare_files(results, ("simmf, velocity offsets", "eth_ucy_simmf_guide_velocity_residual.json", "simmf"),
+                          ("scept, velocity offsets", "eth_ucy_scept_guide_velocity_residual_250.json", "scept"),
+                          splits=("zara1", "eth"))
 
 
 #: ``scripts/eth_ucy_decoder_lab.py``: K-mode winner-takes-all decoders on one agent's history, no full model.
@@ -694,6 +705,8 @@ SELECTION_COLUMNS: dict[str, tuple[tuple[str, str], ...]] = {
     "demo": (("minADE_5", "min_ade_5"), ("minFDE_5", "min_fde_5"), ("minADE_10", "min_ade_10"),
              ("FDE@4s (best of 3)", "fde3@4s")),
     "interaction": (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"), ("FDE@3s (best of 3)", "fde3@3s")),
+    "demo_endpoints": (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"), ("minADE_5", "min_ade_5"),
+                       ("minFDE_5", "min_fde_5"), ("minADE_10", "min_ade_10"), ("FDE@4s (best of 3)", "fde3@4s")),
 }
 
 
@@ -701,6 +714,17 @@ SELECTION_PROTOCOL: dict[str, str] = {
     "demo": "10 modes decoded; Hamming is the demo's own evaluation (pool 3N), prefix scans the 256 best-ranked "
             "candidates",
     "interaction": "3 modes decoded, every rule scanning the 256 best-ranked candidates",
+    "demo_endpoints": "10 modes decoded; Hamming is the demo's own evaluation (pool 3N); endpoints decodes a beam of "
+                      "64 and takes best of 1, 2, 3 and 5 from their own decodes (`--decode-per-n 1,2,3,5`)",
+}
+#: Cross-preset verdicts of a selection table: (method a, method b, column label, metric).
+SELECTION_VERSUS: dict[str, tuple[tuple[str, str, str, str], ...]] = {
+    "demo_endpoints": tuple((f"simmf+{rule}", f"scept+{rule}", label, metric) for rule in ("hamming", "endpoints")
+                            for label, metric in (("FDE@4s (best of 3)", "fde3@4s"), ("minFDE_1", "min_fde_1"))),
+}
+#: Whose runs each selection file scores (default: ``results/<name>.json``'s).
+SELECTION_RUNS: dict[str, str] = {
+    "demo_endpoints": "a rerun of the demo (`runs/demo_ep`: the same data and presets, seeds 0-2)",
 }
 
 
@@ -713,7 +737,7 @@ def selection(results: Path, name: str) -> str:
     if not path.is_file():
         return f"- No {name} selection records."
     recs = [r for r in read_records(path) if "+" in r.method and r.modes == "joint"]
-    order = {"hamming": 0, "coverage": 1, "prefix": 2}
+    order = {"hamming": 0, "coverage": 1, "prefix": 2, "endpoints": 3}
     methods = sorted({r.method for r in recs}, key=lambda m: (m.split("+")[0] != "simmf", m.split("+")[0],
                                                               order.get(m.split("+")[1], 9)))
     rows = [(f"`{m.split('+')[0]}`, {m.split('+')[1]}", {"method": m}) for m in methods]
@@ -727,8 +751,17 @@ def selection(results: Path, name: str) -> str:
         if rule != "hamming" and base is not None:
             notes.append(f"`{preset}` {rule} against Hamming, {SELECTION_COLUMNS[name][-1][0]}: "
                          f"{_gap(_one(recs, method=m, metric=metric), base)}")
+    for a, b, label, mt in SELECTION_VERSUS.get(name, ()):
+        verdict = _gap(_one(recs, method=a, metric=mt), _one(recs, method=b, metric=mt))
+        notes.append(f"`{a}` against `{b}`, {label}: {verdict}")
+    if name.startswith("demo"):
+        for m in methods:
+            ten, one = _one(recs, method=m, metric="min_ade_10"), _one(recs, method=m, metric="min_ade_1")
+            if ten is not None and one is not None and one.value > 0:
+                notes.append(f"`{m}` minADE_10 / minADE_1 = {ten.value / one.value:.2f} (target for simmf: ≤ 0.75)")
     seeds = max((len(r.seeds) for r in recs), default=0)
-    return (f"{table}\n\n*{seeds} training seeds (mean ± sample std) of `results/{name}.json`'s runs, each "
+    runs = SELECTION_RUNS.get(name, f"`results/{name}.json`'s runs")
+    return (f"{table}\n\n*{seeds} training seeds (mean ± sample std) of {runs}, each "
             f"checkpoint evaluated once per rule; {SELECTION_PROTOCOL[name]}; a model with one latent step "
             "(`scept`, `wo_T`) has the same modes under prefix and coverage; command: `"
             + "`, `".join(sorted({r.command for r in recs})) + "`.*\n\n" + "\n".join(f"- {n}." for n in notes))
@@ -983,6 +1016,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_simmf_guide_output": eth_ucy_simmf_guide_output,
     "eth_ucy_decoder_lab": eth_ucy_decoder_lab,
     "eth_ucy_endpoint_selection": eth_ucy_endpoint_selection,
+    "eth_ucy_guide_output_250": eth_ucy_guide_output_250,
     "eth_ucy_ablation_wiring": lambda r: eth_ucy_ablation(r, "eth_ucy_seeds_wiring.json", "eth_ucy_seeds_wiring.json"),
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
@@ -994,6 +1028,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "demo": demo,
     "demo_selection": lambda r: selection(r, "demo"),
     "interaction_selection": lambda r: selection(r, "interaction"),
+    "demo_endpoints": lambda r: selection(r, "demo_endpoints"),
 }
 
 
