@@ -707,6 +707,9 @@ SELECTION_COLUMNS: dict[str, tuple[tuple[str, str], ...]] = {
     "interaction": (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"), ("FDE@3s (best of 3)", "fde3@3s")),
     "demo_endpoints": (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"), ("minADE_5", "min_ade_5"),
                        ("minFDE_5", "min_fde_5"), ("minADE_10", "min_ade_10"), ("FDE@4s (best of 3)", "fde3@4s")),
+    "interaction_endpoints": (("minADE_1", "min_ade_1"), ("minFDE_1", "min_fde_1"), ("minADE_5", "min_ade_5"),
+                              ("minFDE_5", "min_fde_5"), ("collision rate", "collision_rate"),
+                              ("FDE@3s (best of 3)", "fde3@3s")),
 }
 
 
@@ -716,15 +719,27 @@ SELECTION_PROTOCOL: dict[str, str] = {
     "interaction": "3 modes decoded, every rule scanning the 256 best-ranked candidates",
     "demo_endpoints": "10 modes decoded; Hamming is the demo's own evaluation (pool 3N); endpoints decodes a beam of "
                       "64 and takes best of 1, 2, 3 and 5 from their own decodes (`--decode-per-n 1,2,3,5`)",
+    "interaction_endpoints": "10 modes decoded; Hamming is the benchmark's own evaluation (pool 3N); endpoints decodes "
+                             "a beam of 64 and takes best of 1, 3 and 5 (and the top-1 world's collision rate) "
+                             "from their own decodes (`--decode-per-n 1,3,5`)",
 }
 #: Cross-preset verdicts of a selection table: (method a, method b, column label, metric).
 SELECTION_VERSUS: dict[str, tuple[tuple[str, str, str, str], ...]] = {
     "demo_endpoints": tuple((f"simmf+{rule}", f"scept+{rule}", label, metric) for rule in ("hamming", "endpoints")
                             for label, metric in (("FDE@4s (best of 3)", "fde3@4s"), ("minFDE_1", "min_fde_1"))),
+    "interaction_endpoints": tuple((f"simmf+{rule}", f"scept+{rule}", label, metric)
+                                   for rule in ("hamming", "endpoints")
+                                   for label, metric in (("FDE@3s (best of 3)", "fde3@3s"),
+                                                         ("collision rate", "collision_rate"))),
+}
+#: Target ratios simmf / scept of a selection table: (metric, label, at most), per rule.
+SELECTION_RATIOS: dict[str, tuple[tuple[str, str, float], ...]] = {
+    "interaction_endpoints": (("fde3@3s", "FDE@3s (best of 3)", 0.9),),
 }
 #: Whose runs each selection file scores (default: ``results/<name>.json``'s).
 SELECTION_RUNS: dict[str, str] = {
     "demo_endpoints": "a rerun of the demo (`runs/demo_ep`: the same data and presets, seeds 0-2)",
+    "interaction_endpoints": "a rerun of the INTERACTION benchmark for simmf and scept (`runs/i_ep`, seeds 0-2)",
 }
 
 
@@ -760,10 +775,18 @@ def selection(results: Path, name: str) -> str:
             if ten is not None and one is not None and one.value > 0:
                 notes.append(f"`{m}` minADE_10 / minADE_1 = {ten.value / one.value:.2f} (target for simmf: ≤ 0.75)")
     seeds = max((len(r.seeds) for r in recs), default=0)
+    for mt, label, most in SELECTION_RATIOS.get(name, ()):
+        for rule in ("hamming", "endpoints"):
+            ra, rb = _one(recs, method=f"simmf+{rule}", metric=mt), _one(recs, method=f"scept+{rule}", metric=mt)
+            if ra is not None and rb is not None and rb.value > 0:
+                r = ra.value / rb.value
+                notes.append(f"{rule}: simmf / scept {label} = {r:.2f} (target ≤ {most:g}: "
+                             f"{'met' if r <= most else 'not met'})")
     runs = SELECTION_RUNS.get(name, f"`results/{name}.json`'s runs")
+    same = ("; a model with one latent step (`scept`, `wo_T`) has the same modes under prefix and coverage"
+            if any(m.endswith(("+prefix", "+coverage")) for m in methods) else "")
     return (f"{table}\n\n*{seeds} training seeds (mean ± sample std) of {runs}, each "
-            f"checkpoint evaluated once per rule; {SELECTION_PROTOCOL[name]}; a model with one latent step "
-            "(`scept`, `wo_T`) has the same modes under prefix and coverage; command: `"
+            f"checkpoint evaluated once per rule; {SELECTION_PROTOCOL[name]}{same}; command: `"
             + "`, `".join(sorted({r.command for r in recs})) + "`.*\n\n" + "\n".join(f"- {n}." for n in notes))
 
 
@@ -1029,6 +1052,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "demo_selection": lambda r: selection(r, "demo"),
     "interaction_selection": lambda r: selection(r, "interaction"),
     "demo_endpoints": lambda r: selection(r, "demo_endpoints"),
+    "interaction_endpoints": lambda r: selection(r, "interaction_endpoints"),
 }
 
 
