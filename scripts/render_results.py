@@ -383,16 +383,36 @@ ENDPOINT_ARMS = (
     ("simmf, ScePT's selection", "simmf, ScePT's selection", "eth_ucy_simmf_full_wiring.json", "simmf"),
     ("simmf, endpoint selection", "simmf, endpoints", "eth_ucy_endpoints.json", "simmf"),
 )
-#: Pairs of :data:`ENDPOINT_ARMS` (indices) with a verdict per metric.
+#: Pairs of :data:`ENDPOINT_ARMS` (indices) with a verdict per metric; the arms compared with the original ScePT.
 ENDPOINT_PAIRS = ((3, 1), (1, 0), (3, 2))
+ENDPOINT_VS_ORIGINAL = (1, 3)
+#: The same with the guide outputting velocity offsets (``policy.guide_output=velocity_residual``): scept at the full
+#: budget, and simmf and scept at 250 steps (the 250-step runs' batch rule).
+ENDPOINT_ARMS_VRES = (
+    ("scept, velocity offsets, 1,274 steps, ScePT's selection", "scept full, ScePT's selection",
+     "eth_ucy_cal_guide_velocity_residual.json", "scept"),
+    ("scept, velocity offsets, 1,274 steps, endpoint selection", "scept full, endpoints",
+     "eth_ucy_endpoints_vres.json", "scept"),
+    ("simmf, velocity offsets, 250 steps, ScePT's selection", "simmf 250, ScePT's selection",
+     "eth_ucy_simmf_guide_velocity_residual.json", "simmf"),
+    ("simmf, velocity offsets, 250 steps, endpoint selection", "simmf 250, endpoints",
+     "eth_ucy_endpoints_vres_250.json", "simmf"),
+    ("scept, velocity offsets, 250 steps, ScePT's selection", "scept 250, ScePT's selection",
+     "eth_ucy_scept_guide_velocity_residual_250.json", "scept"),
+    ("scept, velocity offsets, 250 steps, endpoint selection", "scept 250, endpoints",
+     "eth_ucy_endpoints_vres_250.json", "scept"),
+)
+ENDPOINT_PAIRS_VRES = ((1, 0), (3, 5), (3, 2))
 
 
-def eth_ucy_endpoint_selection(results: Path) -> str:
-    """Best of 1 / 5 / 20 of the full-budget scept and simmf checkpoints under ScePT's joint-mode selection and
-    under the endpoint selection (:data:`ENDPOINT_ARMS`), with the original ScePT's numbers and verdicts for
-    :data:`ENDPOINT_PAIRS`."""
+def eth_ucy_endpoint_selection(results: Path, arms_def: tuple[tuple[str, str, str, str], ...] = ENDPOINT_ARMS,
+                               pairs: tuple[tuple[int, int], ...] = ENDPOINT_PAIRS,
+                               vs_original: tuple[int, ...] = ENDPOINT_VS_ORIGINAL) -> str:
+    """Best of 1 / 5 / 20 of checkpoints under ScePT's joint-mode selection and under the endpoint selection
+    (``arms_def``: label, short label, file in ``results/diagnostics``, method; default :data:`ENDPOINT_ARMS`),
+    with the original ScePT's numbers, verdicts for ``pairs`` and the ``vs_original`` arms against the original."""
     arms: list[tuple[str, str, list[Record]]] = []
-    for label, short, name, method in ENDPOINT_ARMS:
+    for label, short, name, method in arms_def:
         path = results / "diagnostics" / name
         recs = [r for r in read_records(path) if r.method == method and r.modes == "joint" and not r.curve
                 and r.split in SCEPT_ORIGINAL_ETH_UCY] if path.is_file() else []
@@ -411,10 +431,10 @@ def eth_ucy_endpoint_selection(results: Path) -> str:
         orig = SCEPT_ORIGINAL_ETH_UCY[split]
         lines.append(f"| {split} | original ScePT (its code, one run) | 1274 | 1 | "
                      + " | ".join(f"{orig[n][0]:.3f} / {orig[n][1]:.3f}" for n in (1, 5, 20)) + " |")
-        for i, j in ENDPOINT_PAIRS:
+        for i, j in pairs:
             notes.append(f"**{split}, {arms[i][1]} against {arms[j][1]}**: "
                          + "; ".join(_verdicts(split, (arms[i][1], arms[i][2]), (arms[j][1], arms[j][2]))))
-        for _, short, recs in (arms[1], arms[3]):
+        for _, short, recs in (arms[i] for i in vs_original):
             rel = []
             for n in (1, 5, 20):
                 a, f = _one(recs, split=split, metric=f"min_ade_{n}"), _one(recs, split=split, metric=f"min_fde_{n}")
@@ -1040,6 +1060,8 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_decoder_lab": eth_ucy_decoder_lab,
     "eth_ucy_endpoint_selection": eth_ucy_endpoint_selection,
     "eth_ucy_guide_output_250": eth_ucy_guide_output_250,
+    "eth_ucy_endpoint_selection_vres": lambda r: eth_ucy_endpoint_selection(r, ENDPOINT_ARMS_VRES, ENDPOINT_PAIRS_VRES,
+                                                                            (1,)),
     "eth_ucy_ablation_wiring": lambda r: eth_ucy_ablation(r, "eth_ucy_seeds_wiring.json", "eth_ucy_seeds_wiring.json"),
     "eth_ucy_seeds_init10": lambda r: eth_ucy_seeds(r, "eth_ucy_seeds_init10.json"),
     "eth_ucy_seeds": eth_ucy_seeds,
