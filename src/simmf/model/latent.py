@@ -194,6 +194,12 @@ def select_beam(
     return select_beam_by(rank, seq_of, width, min_hamming, num_random, generator)
 
 
+def candidate_pool(width: int, pool_size: int = 0) -> int:
+    """How many best-ranked candidates a selection of ``width`` scans: ``max(3 width, width + 8)``, or
+    ``pool_size`` when larger (``LatentConfig.eval_pool``)."""
+    return max(3 * width, width + 8, pool_size)
+
+
 #: Joint-mode selection rules of :func:`select_beam_by` (``LatentConfig.eval_selection``).
 SELECTION_RULES: tuple[str, ...] = ("hamming", "coverage", "prefix")
 
@@ -238,7 +244,7 @@ def select_beam_by(
         raise ValueError(f"select_beam_by: rule must be one of {list(SELECTION_RULES)}, got {rule!r}")
     with torch.no_grad():
         g, f = rank.shape
-        pool = min(f, max(3 * width, width + 8, pool_size))
+        pool = min(f, candidate_pool(width, pool_size))
         top_s, top_i = torch.topk(rank, pool, dim=1)
         top_seq = seq_of(top_i)  # [G, pool, D]
         if rule in ("coverage", "prefix"):

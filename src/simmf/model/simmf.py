@@ -65,6 +65,7 @@ from simmf.model.encoders import EdgeHistoryEncoder, FutureEncoder, MapEncoder, 
 from simmf.model.latent import (
     ENDPOINT_SELECTION,
     FactorPotentials,
+    candidate_pool,
     enumerate_log_potentials,
     first_occurrence,
     gibbs_sample,
@@ -863,11 +864,11 @@ class SIMMF(nn.Module):
             return self._empty_prediction(batch, num_modes)
         x, e_edges = self.encode(batch)
         by_endpoints = cfg.latent.eval_selection == ENDPOINT_SELECTION
-        pool = (cfg.latent.eval_pool or max(3 * num_modes, num_modes + 8)) if by_endpoints else 0
+        pool = (cfg.latent.eval_pool or candidate_pool(num_modes)) if by_endpoints else 0
         width = max(num_modes, cfg.latent.beam_width, pool)
         dec = self._decode(batch, x, e_edges, width, 0, train=False)
         score = dec.score_p  # [C, B]
-        if by_endpoints:  # [C, N] in pick order: the most likely, then the farthest from those before
+        if by_endpoints:  # [C, N] in pick order: the endpoint medoid, then each the farthest from those before
             order = select_by_endpoints(dec.traj[:, :, -1, :2], dec.clique_of, score, num_modes)
         else:
             order = torch.argsort(score, dim=1, descending=True, stable=True)[:, :num_modes]
