@@ -454,6 +454,46 @@ def eth_ucy_guide_output_250(results: Path) -> str:
                           splits=("zara1", "eth"))
 
 
+#: The five splits at 250 steps with the velocity-offset guide, one seed (seed 0): hotel, univ and zara2 from their
+#: own runs, zara1 and eth as seed 0 of the 3-seed runs. (rule, method) -> file per split group.
+FIVE_SPLITS_BOTH = {
+    ("hamming", "scept"): ("eth_ucy_five_splits_vres.json", "eth_ucy_scept_guide_velocity_residual_250.json"),
+    ("hamming", "simmf"): ("eth_ucy_five_splits_vres.json", "eth_ucy_simmf_guide_velocity_residual.json"),
+    ("endpoints", "scept"): ("eth_ucy_five_splits_vres_endpoints.json", "eth_ucy_endpoints_vres_250.json"),
+    ("endpoints", "simmf"): ("eth_ucy_five_splits_vres_endpoints.json", "eth_ucy_endpoints_vres_250.json"),
+}
+FIVE_SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
+
+
+def eth_ucy_five_splits_both(results: Path) -> str:
+    """Best of 20 (joint modes) on the five splits, one seed, 250 steps, the guide outputting velocity offsets,
+    under ScePT's selection and the endpoint selection, with the five-split average against the issue's target
+    (0.30 / 0.52) and leak-fixed Trajectron++ (0.32 / 0.55). Seed 0's value of the 3-seed zara1 / eth runs."""
+    table: dict[tuple[str, str], dict[str, tuple[float, float]]] = {}
+    for (rule, method), (five, two) in FIVE_SPLITS_BOTH.items():
+        vals: dict[str, tuple[float, float]] = {}
+        for name, splits in ((five, ("hotel", "univ", "zara2")), (two, ("zara1", "eth"))):
+            path = results / "diagnostics" / name
+            recs = read_records(path) if path.is_file() else []
+            for sp in splits:
+                a = _one(recs, split=sp, method=method, modes="joint", metric="min_ade_20")
+                f = _one(recs, split=sp, method=method, modes="joint", metric="min_fde_20")
+                if a is not None and f is not None:
+                    vals[sp] = (a.seeds[0], f.seeds[0])
+        if set(vals) != set(FIVE_SPLITS):
+            return "- Not run yet."
+        table[(rule, method)] = vals
+    lines = ["| model, selection | " + " | ".join(FIVE_SPLITS) + " | average |", "|---|" + "---|" * 6]
+    for (rule, method), vals in table.items():
+        ade = sum(v[0] for v in vals.values()) / 5
+        fde = sum(v[1] for v in vals.values()) / 5
+        label = f"`{method}`, {'ScePT' if rule == 'hamming' else 'endpoint'} selection"
+        lines.append(f"| {label} | " + " | ".join(f"{vals[sp][0]:.3f} / {vals[sp][1]:.3f}" for sp in FIVE_SPLITS)
+                     + f" | {ade:.3f} / {fde:.3f} |")
+    lines.append("| *target (the SIMMF issue); leak-fixed Trajectron++* | | | | | | 0.30 / 0.52; 0.32 / 0.55 |")
+    return "\n".join(lines)
+
+
 #: ``scripts/eth_ucy_decoder_lab.py``: K-mode winner-takes-all decoders on one agent's history, no full model.
 DECODER_LAB = Path("diagnostics") / "eth_ucy_decoder_lab.json"
 
@@ -1060,6 +1100,7 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "eth_ucy_decoder_lab": eth_ucy_decoder_lab,
     "eth_ucy_endpoint_selection": eth_ucy_endpoint_selection,
     "eth_ucy_guide_output_250": eth_ucy_guide_output_250,
+    "eth_ucy_five_splits_both": eth_ucy_five_splits_both,
     "eth_ucy_endpoint_selection_vres": lambda r: eth_ucy_endpoint_selection(r, ENDPOINT_ARMS_VRES, ENDPOINT_PAIRS_VRES,
                                                                             (1,)),
     "eth_ucy_ablation_wiring": lambda r: eth_ucy_ablation(r, "eth_ucy_seeds_wiring.json", "eth_ucy_seeds_wiring.json"),
