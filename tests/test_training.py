@@ -208,8 +208,8 @@ def test_cli_evaluate_mode_selection_switch(trained: Path, dataset: Path, tmp_pa
     r = runner.invoke(app, ["evaluate", "--checkpoint", ck, "--data", str(dataset), "--out", str(tmp_path / "x"),
                             "--mode-selection", "nms"])
     assert r.exit_code == 2 and "eval_selection" in r.output
-    # the endpoint selection with best of 1 and 2 from their own decodes: the 1-mode decode's only mode is the
-    # 4-mode decode's first pick (the same pool), so best of 1 equals the first mode's error either way
+    # the endpoint selection with best of 1 and 2 from their own decodes: with one pool (16) the picks are nested,
+    # so the 1-, 2- and 4-mode decodes' errors can only fall; best of all 4 is the same decode with or without
     for name, extra in (("ep", ["--decode-per-n", "1,2"]), ("ep_one", [])):
         r = runner.invoke(app, ["evaluate", "--checkpoint", ck, "--data", str(dataset), "--out", str(tmp_path / name),
                                 "--max-samples", "3", "--pictures", "1", "--baselines", "cv", "--modes", "4",
