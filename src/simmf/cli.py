@@ -224,7 +224,8 @@ def export(
     dataset: Annotated[str | None, typer.Option(help="adapter name of the training data to record (default: "
                                                      "from the checkpoint or its data.root manifest)")] = None,
     mode_selection: Annotated[str | None, typer.Option(help="store this inference joint-mode selection: hamming "
-                                                            "(ScePT's), coverage, prefix or endpoints")] = None,
+                                                            "(ScePT's), coverage, prefix, endpoints or "
+                                                            "medoids")] = None,
     selection_pool: Annotated[int | None, typer.Option(help="store this selection pool (candidates scanned)")] = None,
 ) -> None:
     """Strip a training checkpoint to what the Predictor needs (weights + configs + versions + the
@@ -248,8 +249,8 @@ def evaluate(
     baselines: Annotated[str, typer.Option(help="comma list of kinematic baselines (cv, ctrv) or ''")] = "cv,ctrv",
     pictures: Annotated[int, typer.Option(help="scene pictures to draw")] = 3,
     mode_selection: Annotated[str | None, typer.Option(help="joint-mode selection at inference: hamming "
-                                                            "(ScePT's), coverage, prefix or endpoints (default: each "
-                                                            "checkpoint's)")] = None,
+                                                            "(ScePT's), coverage, prefix, endpoints or medoids "
+                                                            "(default: each checkpoint's)")] = None,
     selection_pool: Annotated[int | None, typer.Option(help="best-ranked candidates the selection scans")] = None,
     decode_per_n: Annotated[str, typer.Option(help="comma list of N (< --modes) whose best-of-N metrics come from "
                                                    "an N-mode decode of each model, as ScePT's evaluation (the "
@@ -391,8 +392,8 @@ def benchmark(
     results: Annotated[Path | None, typer.Option(help="merge one record per number into this results JSON "
                                                       "(e.g. results/eth_ucy.json)")] = None,
     mode_selection: Annotated[str | None, typer.Option(help="eth-ucy: inference joint-mode selection, hamming "
-                                                            "(ScePT's), coverage, prefix or endpoints (default: "
-                                                            "checkpoint's)")] = None,
+                                                            "(ScePT's), coverage, prefix, endpoints or medoids "
+                                                            "(default: checkpoint's)")] = None,
     selection_pool: Annotated[int | None, typer.Option(help="eth-ucy: best-ranked candidates the mode selection "
                                                             "scans (default: the checkpoint's)")] = None,
     decode_per_n: Annotated[bool, typer.Option(help="eth-ucy: decode N modes for each best-of-N, as ScePT's "
@@ -434,8 +435,8 @@ def diagnose_latents_cmd(
     seed: Annotated[int, typer.Option(help="sampling seed")] = 0,
     out: Annotated[Path | None, typer.Option(help="write latents.json and modes.png here")] = None,
     mode_selection: Annotated[str | None, typer.Option(help="joint-mode selection at inference: hamming "
-                                                            "(ScePT's), coverage, prefix or endpoints (default: the "
-                                                            "checkpoint's)")] = None,
+                                                            "(ScePT's), coverage, prefix, endpoints or medoids "
+                                                            "(default: the checkpoint's)")] = None,
     selection_pool: Annotated[int | None, typer.Option(help="best-ranked candidates the selection scans")] = None,
 ) -> None:
     """Do the latents carry modes? Prior entropy and KL per latent step, top-N endpoint spread, and how far

@@ -195,12 +195,12 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
     nothing: seeds as parallel processes, then one call with ``reuse_checkpoints`` scores them all.
 
     Inference switches (no retraining; see :meth:`SIMMF.with_mode_selection`): ``mode_selection``
-    (``"hamming"``, ScePT's rule, ``"coverage"``, ``"prefix"`` or ``"endpoints"``) and ``selection_pool``
+    (``"hamming"``, ScePT's rule, ``"coverage"``, ``"prefix"``, ``"endpoints"`` or ``"medoids"``) and ``selection_pool``
     (candidates scanned) override the checkpoints' ``latent.eval_selection`` / ``eval_pool``; ``decode_per_n``
     decodes ``N`` joint modes for each best-of-``N`` with ``N`` = 1 and 5 (ScePT's evaluation repeats its run
     per ``N``) instead of ranking the 20 decoded modes by probability and keeping the first ``N`` (best of 20
-    is read from the 20-mode decode either way). The ``"endpoints"`` rule needs it: its best of ``N`` is the
-    first ``N`` picks, not the ``N`` most probable of 20."""
+    is read from the 20-mode decode either way). The ``"endpoints"`` and ``"medoids"`` rules need it: their best
+    of ``N`` is the first ``N`` picks, not the ``N`` most probable of 20."""
     from simmf.evaluation.results import from_seeds, merge_records
     from simmf.sources.preprocess import preprocess
 

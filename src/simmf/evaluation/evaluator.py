@@ -62,7 +62,7 @@ def merge_per_n(results: dict[str, dict[str, Any]]) -> None:
     ``results[name]``: every metric defined by its best ``N`` modes (:func:`metric_at_n`, per agent type too)
     is replaced by the N-mode decode's value, and the entry is dropped. That is ScePT's evaluation, which
     repeats its run per N; a mode selection whose best of N is not the N most probable of a larger decode
-    (``latent.eval_selection: endpoints``) needs it."""
+    (``latent.eval_selection: endpoints`` or ``medoids``) needs it."""
     for name in [k for k in results if PER_N_SEP in k]:
         base, _, tail = name.rpartition(PER_N_SEP)
         if base not in results or not tail.isdigit():

@@ -131,7 +131,9 @@ class LatentConfig:
     selection scans (0: ``max(3 N, N + 8)``; ScePT scans every assignment). ``"endpoints"`` selects in
     trajectory space instead: the beam (ScePT's Hamming rule) decodes ``max(N, eval_pool or max(3 N, N + 8))``
     joint hypotheses, and of those the prior-weighted medoid of the endpoints is taken first, then each time
-    the one whose endpoints are farthest from the picks so far (:func:`simmf.model.latent.select_by_endpoints`).
+    the one whose endpoints are farthest from the picks so far (:func:`simmf.model.latent.select_by_endpoints`);
+    ``"medoids"`` takes the same medoid first, then each time the one that most lowers the prior-expected distance
+    from a pool endpoint to its nearest pick (greedy k-medoids).
     The modes come in that order with their prior probabilities renormalised over the picks, so the best of
     ``n < N`` by that rule is an ``n``-mode prediction (the first ``n`` picks), not the ``n`` most probable.
     Training decodes ``train_modes`` ranked + ``train_random_modes`` random hypotheses; ``train_rank``
@@ -431,8 +433,8 @@ def validate(cfg: ModelConfig) -> None:
              "must allow at least a single agent (>= num_categories)")
     _require(la.gibbs_chains >= 1 and la.gibbs_sweeps >= 1, "latent.gibbs_chains", "chains and sweeps >= 1")
     _require(la.min_hamming >= 0, "latent.min_hamming", "must be >= 0")
-    _require(la.eval_selection in ("hamming", "coverage", "prefix", "endpoints"), "latent.eval_selection",
-             "must be 'hamming', 'coverage', 'prefix' or 'endpoints'")
+    _require(la.eval_selection in ("hamming", "coverage", "prefix", "endpoints", "medoids"), "latent.eval_selection",
+             "must be 'hamming', 'coverage', 'prefix', 'endpoints' or 'medoids'")
     _require(la.eval_pool >= 0, "latent.eval_pool", "must be >= 0")
     _require(la.beam_width >= 0, "latent.beam_width", "must be >= 0 (0: the number of requested modes)")
     _require(la.train_modes >= 1, "latent.train_modes", "must be >= 1")

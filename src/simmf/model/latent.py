@@ -330,26 +330,35 @@ def _finish_selection(rank: Tensor, top_i: Tensor, picks: np.ndarray, oks: np.nd
         return idx, okt
 
 
-#: The trajectory-space rule of the final joint-mode selection (``LatentConfig.eval_selection``), on top of
-#: the latent-space rules of :data:`SELECTION_RULES` (which the beam then uses with ScePT's Hamming rule).
+#: The trajectory-space rules of the final joint-mode selection (``LatentConfig.eval_selection``), on top of
+#: the latent-space rules of :data:`SELECTION_RULES` (which the beam then uses with ScePT's Hamming rule):
+#: ``"endpoints"`` spreads the picks by farthest points, ``"medoids"`` by greedy prior-weighted k-medoids.
 ENDPOINT_SELECTION = "endpoints"
+MEDOID_SELECTION = "medoids"
+ENDPOINT_RULES: tuple[str, ...] = (ENDPOINT_SELECTION, MEDOID_SELECTION)
 
 
-def select_by_endpoints(endpoints: Tensor, clique_of: Tensor, score: Tensor, num: int) -> Tensor:
-    """Farthest-point selection of ``num`` joint modes per clique in trajectory space (no gradient).
+def select_by_endpoints(endpoints: Tensor, clique_of: Tensor, score: Tensor, num: int,
+                        rule: str = ENDPOINT_SELECTION) -> Tensor:
+    """Selection of ``num`` joint modes per clique in trajectory space (no gradient).
 
     ``endpoints [A, B, 2]``: each agent's final position under each of its clique's ``B`` decoded hypotheses
     (m, in any frame fixed per agent: only distances between one agent's endpoints are used);
     ``clique_of [A]`` the clique of each agent; ``score [C, B]`` the hypotheses' log probabilities (``-inf``:
     invalid). The distance between two joint modes is the mean over the clique's agents of their endpoint
     distances. The first pick is the prior-weighted medoid: the valid hypothesis with the smallest expected
-    distance to the others under their prior probabilities (renormalised over the valid ones); each next one
-    is the valid hypothesis farthest (largest distance to its nearest pick) from those taken. Ties go to the
-    more likely. With a near-uniform prior the most likely modes are an arbitrary subset; the medoid is the
-    hypotheses' consensus, and the farthest points cover where else the clique may end.
+    distance to the others under their prior probabilities (renormalised over the valid ones). Each next pick,
+    with ``rule`` ``"endpoints"``, is the valid hypothesis farthest (largest distance to its nearest pick) from
+    those taken; with ``"medoids"`` it is the one that most lowers the expected distance from a hypothesis
+    (drawn by the prior) to its nearest pick, i.e. greedy k-medoids of the pool, which is the expected min
+    endpoint error of the picks if the pool were the future's distribution. Ties go to the more likely. With a
+    near-uniform prior the most likely modes are an arbitrary subset; the medoid is the hypotheses' consensus,
+    the farthest points cover where else the clique may end, the medoids where it ends most often.
 
     Returns indices ``[C, min(num, B)]`` into ``B`` in pick order; once a clique has no valid hypothesis
     left, its remaining slots hold invalid ones (score ``-inf``)."""
+    if rule not in ENDPOINT_RULES:
+        raise ValueError(f"select_by_endpoints: rule must be one of {ENDPOINT_RULES}, got {rule!r}")
     if num < 1:
         raise ValueError(f"select_by_endpoints: num must be >= 1, got {num}")
     c, b = score.shape
@@ -375,9 +384,14 @@ def select_by_endpoints(endpoints: Tensor, clique_of: Tensor, score: Tensor, num
         free = torch.ones((c, b), dtype=torch.bool, device=score.device)
         free[rows, first] = False
         nearest = dist[rows, first].clone()  # [C, B] distance of each hypothesis to its nearest pick
+        w_prior = prior[:, None, :].to(dist.dtype)
         for w in range(1, n):
-            # valid free ones by distance (>= 0); then free invalid ones (-1) so that the slot stays invalid
-            key = torch.where(free & valid, nearest, torch.where(free, -1.0, -2.0))
+            if rule == MEDOID_SELECTION:  # [C, B] expected distance to the nearest pick after adding each one
+                cost = (torch.minimum(dist, nearest[:, None, :]) * w_prior).sum(-1)
+                # valid free ones by cost; then free invalid ones so that the slot stays invalid; used ones last
+                key = -torch.where(free & valid, cost, torch.where(free, 1e30, float("inf")))
+            else:  # valid free ones by distance (>= 0); then free invalid ones (-1); used ones last
+                key = torch.where(free & valid, nearest, torch.where(free, -1.0, -2.0))
             pick = key.argmax(1)
             picks[:, w] = pick
             free[rows, pick] = False

@@ -63,7 +63,7 @@ from simmf.model.batch import EDGE_FEATURES, CliqueBatch
 from simmf.model.config import ModelConfig, validate
 from simmf.model.encoders import EdgeHistoryEncoder, FutureEncoder, MapEncoder, NodeHistoryEncoder
 from simmf.model.latent import (
-    ENDPOINT_SELECTION,
+    ENDPOINT_RULES,
     FactorPotentials,
     candidate_pool,
     enumerate_log_potentials,
@@ -270,8 +270,9 @@ class SIMMF(nn.Module):
     # ------------------------------------------------------------------ encoding
     def with_mode_selection(self, rule: str, pool: int | None = None) -> SIMMF:
         """Choose the inference-time joint-mode selection (``latent.eval_selection``: ``"hamming"``, ScePT's,
-        ``"coverage"``, ``"prefix"`` or ``"endpoints"``; ``pool``: ``latent.eval_pool``) of this model in place and
-        return it. Only which modes are decoded at inference changes: no weight, and nothing of training."""
+        ``"coverage"``, ``"prefix"``, ``"endpoints"`` or ``"medoids"``; ``pool``: ``latent.eval_pool``) of this
+        model in place and return it. Only which modes are decoded at inference changes: no weight, and nothing
+        of training."""
         la = dataclasses.replace(self.config.latent, eval_selection=rule,
                                  eval_pool=self.config.latent.eval_pool if pool is None else int(pool))
         cfg = dataclasses.replace(self.config, latent=la)
@@ -333,7 +334,7 @@ class SIMMF(nn.Module):
         ``latent.train_rank``) says which ranks the beam (prediction always ranks by the prior)."""
         cfg = self.config
         rank_by = cfg.latent.train_rank if rank_by is None else rank_by
-        by_endpoints = cfg.latent.eval_selection == ENDPOINT_SELECTION  # the beam runs ScePT's rule then
+        by_endpoints = cfg.latent.eval_selection in ENDPOINT_RULES  # the beam runs ScePT's rule then
         dev = x_all.device
         k = cfg.latent.num_categories
         t_len, seg_len, n_seg = cfg.time.horizon_steps, cfg.steps_per_latent, cfg.num_latent_steps
@@ -855,21 +856,22 @@ class SIMMF(nn.Module):
     def predict(self, batch: CliqueBatch, num_modes: int = 10) -> Prediction:
         """The ``num_modes`` most likely joint latent sequences per clique (beam search over latent steps,
         Hamming-diverse) decoded to world-frame trajectories, with probabilities normalised over the
-        returned set (see :class:`Prediction`). With ``latent.eval_selection: endpoints`` they are instead
-        picked from a larger beam by endpoint diversity, in pick order (see :class:`LatentConfig`)."""
+        returned set (see :class:`Prediction`). With ``latent.eval_selection: endpoints`` or ``medoids`` they are
+        instead picked from a larger beam by their endpoints, in pick order (see :class:`LatentConfig`)."""
         if num_modes < 1:
             raise ValueError(f"predict: num_modes must be >= 1, got {num_modes}")
         cfg = self.config
         if batch.num_cliques == 0:
             return self._empty_prediction(batch, num_modes)
         x, e_edges = self.encode(batch)
-        by_endpoints = cfg.latent.eval_selection == ENDPOINT_SELECTION
+        by_endpoints = cfg.latent.eval_selection in ENDPOINT_RULES
         pool = (cfg.latent.eval_pool or candidate_pool(num_modes)) if by_endpoints else 0
         width = max(num_modes, cfg.latent.beam_width, pool)
         dec = self._decode(batch, x, e_edges, width, 0, train=False)
         score = dec.score_p  # [C, B]
         if by_endpoints:  # [C, N] in pick order: the endpoint medoid, then each the farthest from those before
-            order = select_by_endpoints(dec.traj[:, :, -1, :2], dec.clique_of, score, num_modes)
+            order = select_by_endpoints(dec.traj[:, :, -1, :2], dec.clique_of, score, num_modes,
+                                        cfg.latent.eval_selection)
         else:
             order = torch.argsort(score, dim=1, descending=True, stable=True)[:, :num_modes]
         top = score.gather(1, order)
