@@ -405,6 +405,17 @@ ENDPOINT_ARMS_VRES = (
 ENDPOINT_PAIRS_VRES = ((1, 0), (3, 5), (3, 2))
 
 
+#: The same full-budget checkpoints under the two trajectory-space rules: farthest points (``endpoints``) and greedy
+#: k-medoids (``medoids``), both after the endpoint medoid, both from a 64-hypothesis beam.
+MEDOID_ARMS = (
+    ("scept preset, endpoint selection (farthest points)", "scept, farthest points", "eth_ucy_endpoints.json", "scept"),
+    ("scept preset, k-medoid selection", "scept, k-medoids", "eth_ucy_medoids.json", "scept"),
+    ("simmf, endpoint selection (farthest points)", "simmf, farthest points", "eth_ucy_endpoints.json", "simmf"),
+    ("simmf, k-medoid selection", "simmf, k-medoids", "eth_ucy_medoids.json", "simmf"),
+)
+MEDOID_PAIRS = ((1, 0), (3, 2), (3, 1))
+
+
 def eth_ucy_endpoint_selection(results: Path, arms_def: tuple[tuple[str, str, str, str], ...] = ENDPOINT_ARMS,
                                pairs: tuple[tuple[int, int], ...] = ENDPOINT_PAIRS,
                                vs_original: tuple[int, ...] = ENDPOINT_VS_ORIGINAL) -> str:
@@ -455,42 +466,57 @@ def eth_ucy_guide_output_250(results: Path) -> str:
 
 
 #: The five splits at 250 steps with the velocity-offset guide, one seed (seed 0): hotel, univ and zara2 from their
-#: own runs, zara1 and eth as seed 0 of the 3-seed runs. (rule, method) -> file per split group.
+#: own runs, zara1 and eth as seed 0 of the 3-seed runs. (rule, method, modes) -> file per split group (the
+#: per-agent records hold all five splits: the same checkpoints scored with one-agent cliques at inference).
 FIVE_SPLITS_BOTH = {
-    ("hamming", "scept"): ("eth_ucy_five_splits_vres.json", "eth_ucy_scept_guide_velocity_residual_250.json"),
-    ("hamming", "simmf"): ("eth_ucy_five_splits_vres.json", "eth_ucy_simmf_guide_velocity_residual.json"),
-    ("endpoints", "scept"): ("eth_ucy_five_splits_vres_endpoints.json", "eth_ucy_endpoints_vres_250.json"),
-    ("endpoints", "simmf"): ("eth_ucy_five_splits_vres_endpoints.json", "eth_ucy_endpoints_vres_250.json"),
+    ("hamming", "scept", "joint"): ("eth_ucy_five_splits_vres.json", "eth_ucy_scept_guide_velocity_residual_250.json"),
+    ("hamming", "simmf", "joint"): ("eth_ucy_five_splits_vres.json", "eth_ucy_simmf_guide_velocity_residual.json"),
+    ("endpoints", "scept", "joint"): ("eth_ucy_five_splits_vres_endpoints.json", "eth_ucy_endpoints_vres_250.json"),
+    ("endpoints", "simmf", "joint"): ("eth_ucy_five_splits_vres_endpoints.json", "eth_ucy_endpoints_vres_250.json"),
+    ("endpoints", "simmf", "per_agent"): ("eth_ucy_five_splits_vres_per_agent.json",
+                                          "eth_ucy_five_splits_vres_per_agent.json"),
 }
 FIVE_SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 
 
-def eth_ucy_five_splits_both(results: Path) -> str:
-    """Best of 20 (joint modes) on the five splits, one seed, 250 steps, the guide outputting velocity offsets,
-    under ScePT's selection and the endpoint selection, with the five-split average against the issue's target
-    (0.30 / 0.52) and leak-fixed Trajectron++ (0.32 / 0.55). Seed 0's value of the 3-seed zara1 / eth runs."""
-    table: dict[tuple[str, str], dict[str, tuple[float, float]]] = {}
-    for (rule, method), (five, two) in FIVE_SPLITS_BOTH.items():
+def _rule_label(rule: str) -> str:
+    return {"hamming": "ScePT's", "endpoints": "endpoint", "medoids": "k-medoid"}.get(rule, rule)
+
+
+def _five_split_values(results: Path) -> dict[tuple[str, str, str], dict[str, tuple[float, float]]]:
+    """Seed 0's best-of-20 minADE / minFDE per split of each :data:`FIVE_SPLITS_BOTH` arm that has all five."""
+    table: dict[tuple[str, str, str], dict[str, tuple[float, float]]] = {}
+    for (rule, method, modes), (five, two) in FIVE_SPLITS_BOTH.items():
         vals: dict[str, tuple[float, float]] = {}
         for name, splits in ((five, ("hotel", "univ", "zara2")), (two, ("zara1", "eth"))):
-            path = results / "diagnostics" / name
-            recs = read_records(path) if path.is_file() else []
+            recs = _records(results / "diagnostics", name)
             for sp in splits:
-                a = _one(recs, split=sp, method=method, modes="joint", metric="min_ade_20")
-                f = _one(recs, split=sp, method=method, modes="joint", metric="min_fde_20")
+                a = _one(recs, split=sp, method=method, modes=modes, metric="min_ade_20")
+                f = _one(recs, split=sp, method=method, modes=modes, metric="min_fde_20")
                 if a is not None and f is not None:
                     vals[sp] = (a.seeds[0], f.seeds[0])
-        if set(vals) != set(FIVE_SPLITS):
-            return "- Not run yet."
-        table[(rule, method)] = vals
-    lines = ["| model, selection | " + " | ".join(FIVE_SPLITS) + " | average |", "|---|" + "---|" * 6]
-    for (rule, method), vals in table.items():
+        if set(vals) == set(FIVE_SPLITS):
+            table[(rule, method, modes)] = vals
+    return table
+
+
+def eth_ucy_five_splits_both(results: Path) -> str:
+    """Best of 20 on the five splits, one seed, 250 steps, the guide outputting velocity offsets, under ScePT's
+    selection and the endpoint selection (joint modes; simmf per agent too), with the five-split averages against
+    the issue's targets (joint 0.30 / 0.52, per agent 0.27 / 0.46) and leak-fixed Trajectron++ (0.32 / 0.55).
+    Seed 0's value of the 3-seed zara1 / eth runs."""
+    table = _five_split_values(results)
+    if not table:
+        return "- Not run yet."
+    lines = ["| model, selection, modes | " + " | ".join(FIVE_SPLITS) + " | average |", "|---|" + "---|" * 6]
+    for (rule, method, modes), vals in table.items():
         ade = sum(v[0] for v in vals.values()) / 5
         fde = sum(v[1] for v in vals.values()) / 5
-        label = f"`{method}`, {'ScePT' if rule == 'hamming' else 'endpoint'} selection"
+        label = f"`{method}`, {_rule_label(rule)} selection, {modes.replace('_', '-')}"
         lines.append(f"| {label} | " + " | ".join(f"{vals[sp][0]:.3f} / {vals[sp][1]:.3f}" for sp in FIVE_SPLITS)
                      + f" | {ade:.3f} / {fde:.3f} |")
-    lines.append("| *target (the SIMMF issue); leak-fixed Trajectron++* | | | | | | 0.30 / 0.52; 0.32 / 0.55 |")
+    lines.append("| *targets (the SIMMF issue): joint; per agent* | | | | | | 0.30 / 0.52; 0.27 / 0.46 |")
+    lines.append("| *leak-fixed Trajectron++ (20 samples)* | | | | | | 0.32 / 0.55 |")
     return "\n".join(lines)
 
 
@@ -777,18 +803,23 @@ SELECTION_PROTOCOL: dict[str, str] = {
     "demo": "10 modes decoded; Hamming is the demo's own evaluation (pool 3N), prefix scans the 256 best-ranked "
             "candidates",
     "interaction": "3 modes decoded, every rule scanning the 256 best-ranked candidates",
-    "demo_endpoints": "10 modes decoded; Hamming is the demo's own evaluation (pool 3N); endpoints decodes a beam of "
-                      "64 and takes best of 1, 2, 3 and 5 from their own decodes (`--decode-per-n 1,2,3,5`)",
-    "interaction_endpoints": "10 modes decoded; Hamming is the benchmark's own evaluation (pool 3N); endpoints decodes "
-                             "a beam of 64 and takes best of 1, 3 and 5 (and the top-1 world's collision rate) "
-                             "from their own decodes (`--decode-per-n 1,3,5`)",
+    "demo_endpoints": "10 modes decoded; Hamming is the demo's own evaluation (pool 3N); endpoints (farthest points) "
+                      "and medoids (greedy k-medoids) each decode a beam of 64 and take best of 1, 2, 3 and 5 from "
+                      "their own decodes (`--decode-per-n 1,2,3,5`)",
+    "interaction_endpoints": "10 modes decoded; Hamming is the benchmark's own evaluation (pool 3N); endpoints "
+                             "(farthest points) and medoids (greedy k-medoids) each decode a beam of 64 and take best "
+                             "of 1, 3 and 5 (and the top-1 world's collision rate) from their own decodes "
+                             "(`--decode-per-n 1,3,5`)",
 }
 #: Cross-preset verdicts of a selection table: (method a, method b, column label, metric).
+#: The rules of the endpoint-selection tables (``*_endpoints_selection.json``): ScePT's and the two trajectory-space
+#: ones (farthest points, k-medoids), each after the endpoint medoid.
+ENDPOINT_TABLE_RULES = ("hamming", "endpoints", "medoids")
 SELECTION_VERSUS: dict[str, tuple[tuple[str, str, str, str], ...]] = {
-    "demo_endpoints": tuple((f"simmf+{rule}", f"scept+{rule}", label, metric) for rule in ("hamming", "endpoints")
+    "demo_endpoints": tuple((f"simmf+{rule}", f"scept+{rule}", label, metric) for rule in ENDPOINT_TABLE_RULES
                             for label, metric in (("FDE@4s (best of 3)", "fde3@4s"), ("minFDE_1", "min_fde_1"))),
     "interaction_endpoints": tuple((f"simmf+{rule}", f"scept+{rule}", label, metric)
-                                   for rule in ("hamming", "endpoints")
+                                   for rule in ENDPOINT_TABLE_RULES
                                    for label, metric in (("FDE@3s (best of 3)", "fde3@3s"),
                                                          ("collision rate", "collision_rate"))),
 }
@@ -812,7 +843,7 @@ def selection(results: Path, name: str) -> str:
     if not path.is_file():
         return f"- No {name} selection records."
     recs = [r for r in read_records(path) if "+" in r.method and r.modes == "joint"]
-    order = {"hamming": 0, "coverage": 1, "prefix": 2, "endpoints": 3}
+    order = {"hamming": 0, "coverage": 1, "prefix": 2, "endpoints": 3, "medoids": 4}
     methods = sorted({r.method for r in recs}, key=lambda m: (m.split("+")[0] != "simmf", m.split("+")[0],
                                                               order.get(m.split("+")[1], 9)))
     rows = [(f"`{m.split('+')[0]}`, {m.split('+')[1]}", {"method": m}) for m in methods]
@@ -836,7 +867,7 @@ def selection(results: Path, name: str) -> str:
                 notes.append(f"`{m}` minADE_10 / minADE_1 = {ten.value / one.value:.2f} (target for simmf: ≤ 0.75)")
     seeds = max((len(r.seeds) for r in recs), default=0)
     for mt, label, most in SELECTION_RATIOS.get(name, ()):
-        for rule in ("hamming", "endpoints"):
+        for rule in ENDPOINT_TABLE_RULES:
             ra, rb = _one(recs, method=f"simmf+{rule}", metric=mt), _one(recs, method=f"scept+{rule}", metric=mt)
             if ra is not None and rb is not None and rb.value > 0:
                 r = ra.value / rb.value
@@ -1117,6 +1148,182 @@ RENDERERS: dict[str, Callable[[Path], str]] = {
     "demo_endpoints": lambda r: selection(r, "demo_endpoints"),
     "interaction_endpoints": lambda r: selection(r, "interaction_endpoints"),
 }
+
+
+def _beats(a: Record | None, b: Record | None) -> bool:
+    """``a`` lower than ``b`` by more than their combined std, both over at least 2 seeds (the README's rule)."""
+    return (a is not None and b is not None and len(a.seeds) > 1 and len(b.seeds) > 1
+            and b.value - a.value > _combined_std(a, b))
+
+
+def _records(results: Path, name: str) -> list[Record]:
+    path = results / name
+    return read_records(path) if path.is_file() else []
+
+
+def _target_calibration(results: Path) -> list[tuple[str, str, str]]:
+    rows = []
+    for name, label in (("eth_ucy.json", "the `scept` preset"),
+                        ("diagnostics/eth_ucy_endpoints_vres.json",
+                         "closest probe: velocity-offset guide + endpoint selection")):
+        recs = [r for r in _records(results, name) if not r.curve]
+        for split in ("zara1", "eth"):
+            parts, ok, seeds = [], True, 0
+            for n in (5, 20):
+                for m, i in (("ADE", 0), ("FDE", 1)):
+                    r = _one(recs, split=split, method="scept", modes="joint", metric=f"min_{m.lower()}_{n}")
+                    if r is None:
+                        ok = False
+                        continue
+                    ratio, seeds = r.value / SCEPT_ORIGINAL_ETH_UCY[split][n][i], len(r.seeds)
+                    parts.append(f"min{m}_{n} {ratio:.2f}×")
+                    ok = ok and abs(ratio - 1) <= 0.05
+            if parts:
+                rows.append((f"ETH/UCY {split}: `scept` within 5 % of the original ScePT at N = 5 and 20 (joint)",
+                             f"{label}, 1,274 steps: " + ", ".join(parts) + f" of the original ({seeds} seeds)",
+                             "met" if ok else "not met"))
+    return rows
+
+
+def _target_demo(results: Path) -> list[tuple[str, str, str]]:
+    rows = []
+    sel = _records(results, "diagnostics/demo_endpoints_selection.json")
+    arms = [("the demo's runs, its selection", _records(results, "demo.json"), "simmf", "scept")]
+    arms += [(f"rerun, {rule} selection", sel, f"simmf+{rule}", f"scept+{rule}") for rule in ENDPOINT_TABLE_RULES
+             if _one(sel, method=f"simmf+{rule}", metric="min_ade_1") is not None]
+    for label, recs, sim, _ in arms:
+        ten, one = _one(recs, method=sim, metric="min_ade_10"), _one(recs, method=sim, metric="min_ade_1")
+        if ten is not None and one is not None:
+            r = ten.value / one.value
+            rows.append(("Demo: simmf minADE_10 ≤ 0.75 × minADE_1", f"{label}: {r:.2f} ({len(one.seeds)} seeds)",
+                         "met" if r <= 0.75 else "not met"))
+    for label, recs, sim, sce in arms:
+        parts, won = [], True
+        for metric, name in (("fde3@4s", "FDE@4s best of 3"), ("min_fde_1", "minFDE_1")):
+            a, b = _one(recs, method=sim, metric=metric), _one(recs, method=sce, metric=metric)
+            if a is None or b is None:
+                won = False
+                continue
+            parts.append(f"{name} {a.value:.2f} ± {a.std:.2f} vs {b.value:.2f} ± {b.std:.2f}")
+            won = won and _beats(a, b)
+        if parts:
+            rows.append(("Demo: simmf beats scept at FDE@4s (best of 3) and minFDE_1", f"{label}: " + "; ".join(parts),
+                         "met" if won else "not met"))
+    return rows
+
+
+#: The ablation benchmarks of the SIMMF issue: (results file, label, last-horizon metric).
+ABLATION_TARGETS = (("ablation_synthetic.json", "synthetic", "fde3@4s"), ("interaction.json", "INTERACTION", "fde3@3s"),
+                    ("nuscenes_mini.json", "nuScenes-mini", "fde3@4s"))
+
+
+def _target_ablations(results: Path) -> list[tuple[str, str, str]]:
+    rows = []
+    for name, label, metric in ABLATION_TARGETS:
+        recs = _records(results, name)
+        full = _one(recs, method="simmf", modes="joint", metric=metric)
+        if full is None:
+            continue
+        parts, worse = [], []
+        for v in ("wo_T", "wo_A", "wo_S"):
+            other = _one(recs, method=v, modes="joint", metric=metric)
+            if other is None:
+                parts.append(f"{v} not run")
+                continue
+            parts.append(f"{v} {other.value:.2f} ± {other.std:.2f}")
+            if _beats(other, full):
+                worse.append(v)
+        verdict = (f"not met: {', '.join(worse)} better beyond the spread" if worse
+                   else "met within noise (no ablation better beyond the spread)")
+        rows.append((f"Ablations, {label}: simmf at least as good as w/o T, A, S ({metric})",
+                     f"simmf {full.value:.2f} ± {full.std:.2f}; " + ", ".join(parts)
+                     + f" ({len(full.seeds)} seeds)", verdict))
+    return rows
+
+
+def _target_interaction(results: Path) -> list[tuple[str, str, str]]:
+    rows = []
+    sel = _records(results, "diagnostics/interaction_endpoints_selection.json")
+    arms = [("benchmark runs", _records(results, "interaction.json"), "simmf", "scept")]
+    arms += [(f"rerun, {rule} selection", sel, f"simmf+{rule}", f"scept+{rule}") for rule in ENDPOINT_TABLE_RULES
+             if _one(sel, method=f"simmf+{rule}", metric="fde3@3s") is not None]
+    for label, recs, sim, sce in arms:
+        a, b = _one(recs, method=sim, metric="fde3@3s"), _one(recs, method=sce, metric="fde3@3s")
+        ca, cb = _one(recs, method=sim, metric="collision_rate"), _one(recs, method=sce, metric="collision_rate")
+        if a is None or b is None or ca is None or cb is None:
+            continue
+        r = a.value / b.value
+        rows.append(("INTERACTION: simmf FDE@3s ≤ 0.9 × scept, collision rate ≤ scept",
+                     f"{label}: FDE@3s ratio {r:.2f}, collision {ca.value:.3f} vs {cb.value:.3f} "
+                     f"({len(a.seeds)} seeds)",
+                     "met" if r <= 0.9 and ca.value <= cb.value else
+                     ("collision met, FDE not met" if ca.value <= cb.value else "not met")))
+    return rows
+
+
+def _target_eth_ucy(results: Path) -> list[tuple[str, str, str]]:
+    rows = []
+    five = _five_split_values(results)
+    for (rule, method, modes), vals in five.items():
+        if method != "simmf":
+            continue
+        ade, fde = (sum(v[i] for v in vals.values()) / len(FIVE_SPLITS) for i in (0, 1))
+        goal = (0.27, 0.46) if modes == "per_agent" else (0.30, 0.52)
+        what = "per-agent" if modes == "per_agent" else "joint"
+        rows.append((f"ETH/UCY five-split average, best of 20, {what}: ≤ {goal[0]:.2f} / {goal[1]:.2f}",
+                     f"{_rule_label(rule)} selection, 250 steps, velocity-offset guide, one seed: "
+                     f"{ade:.3f} / {fde:.3f}", "met" if ade <= goal[0] and fde <= goal[1] else "not met"))
+    for name, label in (("diagnostics/eth_ucy_endpoints.json", "1,274 steps, endpoint selection"),
+                        ("diagnostics/eth_ucy_endpoints_vres_250.json",
+                         "250 steps, velocity-offset guide, endpoint selection")):
+        recs = _records(results, name)
+        for split in ("zara1", "eth"):
+            a = _one(recs, split=split, method="simmf", modes="joint", metric="min_ade_20")
+            f = _one(recs, split=split, method="simmf", modes="joint", metric="min_fde_20")
+            if a is None or f is None:
+                continue
+            oa, of = SCEPT_ORIGINAL_ETH_UCY[split][20]
+            got = [m for m, v, o in (("minADE_20", a.value, oa), ("minFDE_20", f.value, of)) if v < o]
+            rows.append((f"ETH/UCY {split}: simmf better than the original ScePT ({oa:.3f} / {of:.3f}, best of 20)",
+                         f"{label}: {a.value:.3f} ± {a.std:.3f} / {f.value:.3f} ± {f.std:.3f} ({len(a.seeds)} seeds)",
+                         "met" if len(got) == 2 else (f"only {got[0]} below" if got else "not met")))
+    return rows
+
+
+def _target_cost_and_modes(results: Path) -> list[tuple[str, str, str]]:
+    rows = []
+    bench = ROOT / "benchmarks" / "results" / "training.json"
+    if bench.is_file():
+        d = json.loads(bench.read_text())
+        for r in d.get("rows", []):
+            if r.get("agents") == 64 and r.get("preset") == "simmf":
+                ratio = float(r["step_ratio_vs_scept"])
+                rows.append(("Cost: simmf training step ≤ 1.5 × scept's at 64 agents",
+                             f"{ratio:.2f} × (`benchmarks/results/training.json`, {str(d.get('date', ''))[:10]})",
+                             "met" if ratio <= 1.5 else "not met"))
+    lat = results / "diagnostics" / "synthetic_bundled_latents.json"
+    if lat.is_file():
+        veh = json.loads(lat.read_text()).get("by_type", {}).get("VEHICLE", {})
+        if "endpoint_spread_median_m" in veh:
+            v = float(veh["endpoint_spread_median_m"])
+            rows.append(("Shipped demo model: median top-5 vehicle endpoint spread ≥ 0.5 m",
+                         f"{v:.2f} m (`diagnose-latents` on `synthetic_simmf.ckpt`)", "met" if v >= 0.5 else "not met"))
+    return rows
+
+
+def issue_targets(results: Path) -> str:
+    """The ScePT-baseline and SIMMF issues' targets, each against what the committed records measure: one row per
+    target and setting (the preset's evaluation and each inference selection measured), with met / not met."""
+    rows = (_target_calibration(results) + _target_demo(results) + _target_ablations(results)
+            + _target_interaction(results) + _target_eth_ucy(results) + _target_cost_and_modes(results))
+    if not rows:
+        return "- No records."
+    return "\n".join(["| target | measured | verdict |", "|---|---|---|"]
+                     + [f"| {t} | {m} | {v} |" for t, m, v in rows])
+
+
+RENDERERS["issue_targets"] = issue_targets
+RENDERERS["eth_ucy_medoid_selection"] = lambda r: eth_ucy_endpoint_selection(r, MEDOID_ARMS, MEDOID_PAIRS, (1, 3))
 
 
 def _bench_blocks(text: str) -> str:
