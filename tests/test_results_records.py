@@ -70,3 +70,45 @@ def test_readme_results_blocks_are_rendered_from_the_results_files() -> None:
         text = (root / doc).read_text()
         assert text.count("<!-- results:") >= 1, doc
         assert mod.render(text, root / "results") == text, f"{doc} is out of date: run python scripts/render_results.py"
+
+
+def _renderer():  # type: ignore[no-untyped-def]
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("render_results_targets", root / "scripts" / "render_results.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_targets_scorecard_verdicts_follow_the_seed_spread(tmp_path: Path) -> None:
+    """A gap counts only beyond the combined std: the same means give "met" with tight seeds and "not met"
+    with wide ones; the collapse ratio and the ablation rule read the records they name."""
+    mod = _renderer()
+
+    def demo(spread: float) -> list[Record]:
+        def r(method: str, metric: str, mean: float) -> Record:
+            return from_seeds([mean - spread, mean, mean + spread], benchmark="demo", split="test", method=method,
+                              modes="joint", metric=metric, scored_agents=5, train_steps=250, train_wall_s=1.0,
+                              threads=1, date="d", command="c")
+        return [r("simmf", "fde3@4s", 1.0), r("scept", "fde3@4s", 1.5), r("simmf", "min_fde_1", 2.0),
+                r("scept", "min_fde_1", 2.5), r("simmf", "min_ade_10", 0.7), r("simmf", "min_ade_1", 1.0),
+                r("wo_T", "fde3@4s", 0.8)]
+
+    for spread, verdict in ((0.05, "| met |"), (0.5, "| not met |")):
+        res = tmp_path / f"s{spread}"
+        (res / "diagnostics").mkdir(parents=True)
+        merge_records(res / "demo.json", demo(spread))
+        merge_records(res / "ablation_synthetic.json", demo(spread))
+        rows = mod.issue_targets(res).splitlines()
+        beats = [x for x in rows if x.startswith("| Demo: simmf beats scept")]
+        assert len(beats) == 1 and beats[0].endswith(verdict), beats
+        ratio = next(x for x in rows if x.startswith("| Demo: simmf minADE_10"))
+        assert "0.70 (3 seeds)" in ratio and ratio.endswith("| met |")
+        abl = next(x for x in rows if x.startswith("| Ablations, synthetic"))
+        # wo_T at 0.8 against simmf at 1.0: better beyond a spread of 0.05 m, within noise at 0.5 m
+        assert ("not met: wo_T better" in abl) == (spread < 0.1), abl
+    empty = mod.issue_targets(tmp_path / "none")  # no records: no row claims anything about them
+    assert "Demo:" not in empty and "Ablations" not in empty and "ETH/UCY" not in empty
