@@ -263,13 +263,14 @@ def _verdicts(split: str, a_arm: tuple[str, list[Record]], b_arm: tuple[str, lis
 def _compare_files(results: Path, a: tuple[str, ...], b: tuple[str, ...], splits: tuple[str, ...] = ("zara1",),
                    method: str = "scept") -> str:
     """The ``method`` preset's joint-mode records of ``splits`` in two files of ``results/diagnostics``, each
-    ``(row label, file name)`` or ``(row label, file name, method)``, side by side with a verdict per metric
-    (:func:`_compare_seeded`)."""
+    ``(row label, file name)``, ``(row label, file name, method)`` or ``(row label, file name, method, modes)``,
+    side by side with a verdict per metric (:func:`_compare_seeded`)."""
     arms = []
     for label, name, *own in (a, b):
         path = results / "diagnostics" / name
         want = own[0] if own else method
-        recs = [r for r in read_records(path) if r.method == want and r.modes == "joint" and not r.curve
+        modes = own[1] if len(own) > 1 else "joint"
+        recs = [r for r in read_records(path) if r.method == want and r.modes == modes and not r.curve
                 and r.split in splits] if path.is_file() else []
         if not recs:
             return "- Not run yet."
@@ -465,6 +466,11 @@ def eth_ucy_guide_output_250(results: Path) -> str:
                           splits=("zara1", "eth"))
 
 
+#: simmf's 250-step velocity-offset-guide checkpoints scored with the endpoint selection, joint and per agent (one-agent
+#: cliques at inference, 20 own modes): zara1 and eth over their 3 seeds, hotel, univ and zara2 seed 0.
+PER_AGENT_VRES = "eth_ucy_five_splits_vres_per_agent.json"
+
+
 #: The five splits at 250 steps with the velocity-offset guide, one seed (seed 0): hotel, univ and zara2 from their
 #: own runs, zara1 and eth as seed 0 of the 3-seed runs. (rule, method, modes) -> file per split group (the
 #: per-agent records hold all five splits: the same checkpoints scored with one-agent cliques at inference).
@@ -473,10 +479,15 @@ FIVE_SPLITS_BOTH = {
     ("hamming", "simmf", "joint"): ("eth_ucy_five_splits_vres.json", "eth_ucy_simmf_guide_velocity_residual.json"),
     ("endpoints", "scept", "joint"): ("eth_ucy_five_splits_vres_endpoints.json", "eth_ucy_endpoints_vres_250.json"),
     ("endpoints", "simmf", "joint"): ("eth_ucy_five_splits_vres_endpoints.json", "eth_ucy_endpoints_vres_250.json"),
-    ("endpoints", "simmf", "per_agent"): ("eth_ucy_five_splits_vres_per_agent.json",
-                                          "eth_ucy_five_splits_vres_per_agent.json"),
+    ("endpoints", "simmf", "per_agent"): (PER_AGENT_VRES, PER_AGENT_VRES),
 }
 FIVE_SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
+
+
+def eth_ucy_per_agent(results: Path) -> str:
+    """simmf's joint against its per-agent modes on zara1 and eth, 3 seeds (:data:`PER_AGENT_VRES`)."""
+    return _compare_files(results, ("simmf, joint modes", PER_AGENT_VRES, "simmf", "joint"),
+                          ("simmf, per-agent modes", PER_AGENT_VRES, "simmf", "per_agent"), splits=("zara1", "eth"))
 
 
 def _rule_label(rule: str) -> str:
@@ -1323,6 +1334,7 @@ def issue_targets(results: Path) -> str:
 
 
 RENDERERS["issue_targets"] = issue_targets
+RENDERERS["eth_ucy_per_agent"] = eth_ucy_per_agent
 RENDERERS["eth_ucy_medoid_selection"] = lambda r: eth_ucy_endpoint_selection(r, MEDOID_ARMS, MEDOID_PAIRS, (1, 3))
 
 
