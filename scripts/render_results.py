@@ -466,8 +466,8 @@ def eth_ucy_guide_output_250(results: Path) -> str:
                           splits=("zara1", "eth"))
 
 
-#: simmf's 250-step velocity-offset-guide checkpoints scored with the endpoint selection, joint and per agent (one-agent
-#: cliques at inference, 20 own modes): zara1 and eth over their 3 seeds, hotel, univ and zara2 seed 0.
+#: The 250-step velocity-offset-guide checkpoints of simmf and scept scored with the endpoint selection, joint and per
+#: agent (one-agent cliques at inference, 20 own modes): zara1 and eth over their 3 seeds, hotel, univ and zara2 seed 0.
 PER_AGENT_VRES = "eth_ucy_five_splits_vres_per_agent.json"
 
 
@@ -479,6 +479,7 @@ FIVE_SPLITS_BOTH = {
     ("hamming", "simmf", "joint"): ("eth_ucy_five_splits_vres.json", "eth_ucy_simmf_guide_velocity_residual.json"),
     ("endpoints", "scept", "joint"): ("eth_ucy_five_splits_vres_endpoints.json", "eth_ucy_endpoints_vres_250.json"),
     ("endpoints", "simmf", "joint"): ("eth_ucy_five_splits_vres_endpoints.json", "eth_ucy_endpoints_vres_250.json"),
+    ("endpoints", "scept", "per_agent"): (PER_AGENT_VRES, PER_AGENT_VRES),
     ("endpoints", "simmf", "per_agent"): (PER_AGENT_VRES, PER_AGENT_VRES),
 }
 FIVE_SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
