@@ -467,7 +467,7 @@ def eth_ucy_guide_output_250(results: Path) -> str:
 
 
 #: The 250-step velocity-offset-guide checkpoints of simmf and scept scored with the endpoint selection, joint and per
-#: agent (one-agent cliques at inference, 20 own modes): zara1 and eth over their 3 seeds, hotel, univ and zara2 seed 0.
+#: agent (one-agent cliques at inference, up to 20 own modes): zara1 and eth 3 seeds, hotel, univ and zara2 seed 0.
 PER_AGENT_VRES = "eth_ucy_five_splits_vres_per_agent.json"
 
 
@@ -514,7 +514,7 @@ def _five_split_values(results: Path) -> dict[tuple[str, str, str], dict[str, tu
 
 def eth_ucy_five_splits_both(results: Path) -> str:
     """Best of 20 on the five splits, one seed, 250 steps, the guide outputting velocity offsets, under ScePT's
-    selection and the endpoint selection (joint modes; simmf per agent too), with the five-split averages against
+    selection and the endpoint selection (joint modes; per agent too), with the five-split averages against
     the issue's targets (joint 0.30 / 0.52, per agent 0.27 / 0.46) and leak-fixed Trajectron++ (0.32 / 0.55).
     Seed 0's value of the 3-seed zara1 / eth runs."""
     table = _five_split_values(results)
