@@ -1273,6 +1273,11 @@ def _target_interaction(results: Path) -> list[tuple[str, str, str]]:
     return rows
 
 
+#: The original ScePT's ETH/UCY training time on this machine type (the ScePT-baseline issue: 1,274 iterations in
+#: 39 minutes), the budget of the SIMMF issue's "better than the original" target.
+ORIGINAL_BUDGET_MIN = 40
+
+
 def _target_eth_ucy(results: Path) -> list[tuple[str, str, str]]:
     rows = []
     five = _five_split_values(results)
@@ -1287,7 +1292,9 @@ def _target_eth_ucy(results: Path) -> list[tuple[str, str, str]]:
                      f"{ade:.3f} / {fde:.3f}", "met" if ade <= goal[0] and fde <= goal[1] else "not met"))
     for name, label in (("diagnostics/eth_ucy_endpoints.json", "1,274 steps, endpoint selection"),
                         ("diagnostics/eth_ucy_endpoints_vres_250.json",
-                         "250 steps, velocity-offset guide, endpoint selection")):
+                         "250 steps, velocity-offset guide, endpoint selection"),
+                        ("diagnostics/eth_ucy_simmf_full_vres_endpoints.json",
+                         "1,274 steps, velocity-offset guide, endpoint selection")):
         recs = _records(results, name)
         for split in ("zara1", "eth"):
             a = _one(recs, split=split, method="simmf", modes="joint", metric="min_ade_20")
@@ -1296,9 +1303,15 @@ def _target_eth_ucy(results: Path) -> list[tuple[str, str, str]]:
                 continue
             oa, of = SCEPT_ORIGINAL_ETH_UCY[split][20]
             got = [m for m, v, o in (("minADE_20", a.value, oa), ("minFDE_20", f.value, of)) if v < o]
-            rows.append((f"ETH/UCY {split}: simmf better than the original ScePT ({oa:.3f} / {of:.3f}, best of 20)",
-                         f"{label}: {a.value:.3f} ± {a.std:.3f} / {f.value:.3f} ± {f.std:.3f} ({len(a.seeds)} seeds)",
-                         "met" if len(got) == 2 else (f"only {got[0]} below" if got else "not met")))
+            minutes = (a.train_wall_s or 0.0) / 60
+            verdict = "met" if len(got) == 2 else (f"only {got[0]} below" if got else "not met")
+            if minutes > ORIGINAL_BUDGET_MIN * 1.1:  # the target's budget is the original's ~40 minutes
+                verdict = (f"met in steps, not in time (over the ~{ORIGINAL_BUDGET_MIN} min budget)" if verdict == "met"
+                           else f"{verdict} (and over the ~{ORIGINAL_BUDGET_MIN} min budget)")
+            rows.append((f"ETH/UCY {split}: simmf better than the original ScePT ({oa:.3f} / {of:.3f}, best of 20) "
+                         f"within its ~{ORIGINAL_BUDGET_MIN}-minute budget",
+                         f"{label}: {a.value:.3f} ± {a.std:.3f} / {f.value:.3f} ± {f.std:.3f} ({len(a.seeds)} seeds, "
+                         f"{minutes:.0f} min of training per seed)", verdict))
     return rows
 
 
@@ -1336,6 +1349,9 @@ def issue_targets(results: Path) -> str:
 
 RENDERERS["issue_targets"] = issue_targets
 RENDERERS["eth_ucy_per_agent"] = eth_ucy_per_agent
+RENDERERS["eth_ucy_full_vres"] = lambda r: _compare_files(
+    r, ("scept, velocity offsets, endpoint selection", "eth_ucy_endpoints_vres.json", "scept"),
+    ("simmf, velocity offsets, endpoint selection", "eth_ucy_simmf_full_vres_endpoints.json", "simmf"))
 RENDERERS["eth_ucy_medoid_selection"] = lambda r: eth_ucy_endpoint_selection(r, MEDOID_ARMS, MEDOID_PAIRS, (1, 3))
 
 
