@@ -1197,12 +1197,18 @@ def _target_calibration(results: Path) -> list[tuple[str, str, str]]:
     return rows
 
 
+def _selection_arms(results: Path, bench: str, label: str, metric: str) -> list[tuple[str, list[Record], str, str]]:
+    """(label, records, simmf method, scept method): ``results/<bench>.json``'s runs, then each rule of the rerun in
+    ``diagnostics/<bench>_endpoints_selection.json`` that has ``metric``."""
+    sel = _records(results, f"diagnostics/{bench}_endpoints_selection.json")
+    return [(label, _records(results, f"{bench}.json"), "simmf", "scept")] + [
+        (f"rerun, {rule} selection", sel, f"simmf+{rule}", f"scept+{rule}") for rule in ENDPOINT_TABLE_RULES
+        if _one(sel, method=f"simmf+{rule}", metric=metric) is not None]
+
+
 def _target_demo(results: Path) -> list[tuple[str, str, str]]:
     rows = []
-    sel = _records(results, "diagnostics/demo_endpoints_selection.json")
-    arms = [("the demo's runs, its selection", _records(results, "demo.json"), "simmf", "scept")]
-    arms += [(f"rerun, {rule} selection", sel, f"simmf+{rule}", f"scept+{rule}") for rule in ENDPOINT_TABLE_RULES
-             if _one(sel, method=f"simmf+{rule}", metric="min_ade_1") is not None]
+    arms = _selection_arms(results, "demo", "the demo's runs, its selection", "min_ade_1")
     for label, recs, sim, _ in arms:
         ten, one = _one(recs, method=sim, metric="min_ade_10"), _one(recs, method=sim, metric="min_ade_1")
         if ten is not None and one is not None:
@@ -1255,10 +1261,7 @@ def _target_ablations(results: Path) -> list[tuple[str, str, str]]:
 
 def _target_interaction(results: Path) -> list[tuple[str, str, str]]:
     rows = []
-    sel = _records(results, "diagnostics/interaction_endpoints_selection.json")
-    arms = [("benchmark runs", _records(results, "interaction.json"), "simmf", "scept")]
-    arms += [(f"rerun, {rule} selection", sel, f"simmf+{rule}", f"scept+{rule}") for rule in ENDPOINT_TABLE_RULES
-             if _one(sel, method=f"simmf+{rule}", metric="fde3@3s") is not None]
+    arms = _selection_arms(results, "interaction", "benchmark runs", "fde3@3s")
     for label, recs, sim, sce in arms:
         a, b = _one(recs, method=sim, metric="fde3@3s"), _one(recs, method=sce, metric="fde3@3s")
         ca, cb = _one(recs, method=sim, metric="collision_rate"), _one(recs, method=sce, metric="collision_rate")
