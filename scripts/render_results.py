@@ -1308,6 +1308,8 @@ def _target_eth_ucy(results: Path) -> list[tuple[str, str, str]]:
             got = [m for m, v, o in (("minADE_20", a.value, oa), ("minFDE_20", f.value, of)) if v < o]
             minutes = (a.train_wall_s or 0.0) / 60
             verdict = "met" if len(got) == 2 else (f"only {got[0]} below" if got else "not met")
+            if len(a.seeds) < 3 and verdict == "met":  # a claim needs 3 seeds (the README's rule)
+                verdict = f"below on both with {len(a.seeds)} seeds: no claim before 3"
             if minutes > ORIGINAL_BUDGET_MIN * 1.1:  # the target's budget is the original's ~40 minutes
                 verdict = (f"met in steps, not in time (over the ~{ORIGINAL_BUDGET_MIN} min budget)" if verdict == "met"
                            else f"{verdict} (and over the ~{ORIGINAL_BUDGET_MIN} min budget)")
