@@ -239,7 +239,6 @@ def export(
 @app.command()
 @user_errors
 def evaluate(
-    checkpoint: Annotated[list[Path], typer.Option(help="model checkpoint (repeatable)")],
     data: Annotated[Path, typer.Option(help="dataset directory")],
     out: Annotated[Path, typer.Option(help="report directory")],
     split: Annotated[str, typer.Option(help="split to evaluate")] = "test",
@@ -255,13 +254,26 @@ def evaluate(
     decode_per_n: Annotated[str, typer.Option(help="comma list of N (< --modes) whose best-of-N metrics come from "
                                                    "an N-mode decode of each model, as ScePT's evaluation (the "
                                                    "endpoints selection needs it), e.g. 1,3,5")] = "",
+    checkpoint: Annotated[list[Path] | None, typer.Option(help="model checkpoint (repeatable)")] = None,
+    external: Annotated[list[str] | None, typer.Option(
+        help="NAME=FILE: predictions made by other code (.npz, see simmf.evaluation.external), scored on the "
+             "same agents (repeatable)")] = None,
+    history: Annotated[int, typer.Option(help="history frames, without --checkpoint")] = 8,
+    horizon: Annotated[int, typer.Option(help="future steps, without --checkpoint")] = 12,
+    full_history: Annotated[bool, typer.Option(help="score only agents observed at every history frame (the "
+                                                    "ETH/UCY criterion)")] = False,
+    best_of: Annotated[str, typer.Option(help="comma list of the N of the best-of-N metrics (default: the "
+                                              "suite's 1,2,3,5,10), e.g. 1,5,20 for ETH/UCY")] = "",
 ) -> None:
-    """Evaluate checkpoints and baselines: report.md + metrics.json + plots + scene pictures."""
-    _require_positive(stride=stride, modes=modes, max_samples=max_samples)
+    """Evaluate checkpoints, other code's predictions and baselines: report.md + metrics.json + plots + scene
+    pictures."""
+    _require_positive(stride=stride, modes=modes, max_samples=max_samples, history=history, horizon=horizon)
     from simmf.evaluation.evaluator import evaluate as run
     from simmf.evaluation.evaluator import merge_per_n, per_n_name
+    from simmf.evaluation.external import ExternalForecaster, parse_external
     from simmf.evaluation.forecasters import Forecaster, KinematicForecaster, ModelForecaster
     from simmf.evaluation.report import write_report
+    from simmf.metrics.suite import NUM_SAMPLES
     from simmf.sources.dataset_dir import DatasetDir
     from simmf.training.checkpoint import load_checkpoint
 
@@ -269,12 +281,19 @@ def evaluate(
         per_n = sorted({int(x) for x in decode_per_n.split(",") if x.strip()})
     except ValueError:
         raise ValueError(f"--decode-per-n: expected a comma list of integers, got {decode_per_n!r}") from None
+    try:
+        best = tuple(sorted({int(x) for x in best_of.split(",") if x.strip()}))
+    except ValueError:
+        raise ValueError(f"--best-of: expected a comma list of integers, got {best_of!r}") from None
+    if any(n < 1 for n in best):
+        raise ValueError(f"--best-of: every N must be >= 1, got {list(best)}")
     if any(not 1 <= n < modes for n in per_n):
         raise ValueError(f"--decode-per-n: every N must be in 1..{modes - 1} (below --modes), got {per_n}")
     ds = DatasetDir(data)
     fcs: list[Forecaster] = []
-    hist = horizon = None
-    for c in checkpoint:
+    hist: int | None = None
+    steps: int | None = None
+    for c in checkpoint or []:
         model, tc = load_checkpoint(c)
         if mode_selection is not None or selection_pool is not None:
             model.with_mode_selection(mode_selection or model.config.latent.eval_selection, selection_pool)
@@ -283,12 +302,18 @@ def evaluate(
             name = f"{name}_{len(fcs)}"
         fcs.append(ModelForecaster(model, tc.clique_config(), modes, name=name))
         fcs.extend(ModelForecaster(model, tc.clique_config(), n, name=per_n_name(name, n)) for n in per_n)
-        hist, horizon = model.config.time.history_frames, model.config.time.horizon_steps
-    if hist is None or horizon is None:
-        raise ValueError("give at least one --checkpoint")
+        hist, steps = model.config.time.history_frames, model.config.time.horizon_steps
+    if hist is None or steps is None:
+        if not external:
+            raise ValueError("give at least one --checkpoint or --external")
+        hist, steps = history, horizon
+    for spec in external or []:
+        ext_name, path = parse_external(spec)
+        fcs.append(ExternalForecaster(path, ext_name, steps))
     for b in [x for x in baselines.split(",") if x.strip()]:
-        fcs.append(KinematicForecaster(b.strip(), horizon, hist))
-    ev = run(fcs, ds, split, hist, horizon, stride, max_samples, keep_samples=pictures)
+        fcs.append(KinematicForecaster(b.strip(), steps, hist))
+    ev = run(fcs, ds, split, hist, steps, stride, max_samples, keep_samples=pictures, full_history=full_history,
+             num_samples=best or NUM_SAMPLES)
     merge_per_n(ev["results"])
     ev["examples"] = [(sid, t, {k: v for k, v in ex.items() if k in ev["results"]}) for sid, t, ex in ev["examples"]]
     path = write_report(ev, out, ds)
@@ -398,6 +423,9 @@ def benchmark(
                                                             "scans (default: the checkpoint's)")] = None,
     decode_per_n: Annotated[bool, typer.Option(help="eth-ucy: decode N modes for each best-of-N, as ScePT's "
                                                     "evaluation (default: rank the 20 decoded modes)")] = False,
+    external: Annotated[list[str] | None, typer.Option(
+        help="eth-ucy: NAME=FILE, predictions made by other code (.npz, see simmf.evaluation.external) scored "
+             "beside the models on the same agents (repeatable)")] = None,
     overrides: Annotated[list[str] | None, typer.Argument(help="train config overrides key=value")] = None,
 ) -> None:
     """Results on real data next to published numbers (trains, evaluates, writes markdown + JSON + plots)."""
@@ -405,6 +433,7 @@ def benchmark(
 
     from simmf.evaluation.ablation import VARIANTS
     from simmf.evaluation.benchmarks import DATASET_BENCHMARKS, run_dataset_benchmark, run_eth_ucy
+    from simmf.evaluation.external import parse_external
 
     _require_positive(eval_stride=eval_stride)
     key = name.replace("_", "-").lower()
@@ -414,7 +443,10 @@ def benchmark(
                           var or ["simmf", "scept"], list(overrides or []), per_agent_modes=per_agent,
                           reuse_checkpoints=reuse_checkpoints, seeds=seeds, learning_curve=learning_curve,
                           results=results, command=" ".join(["simmf", *sys.argv[1:]]), mode_selection=mode_selection,
-                          selection_pool=selection_pool, decode_per_n=decode_per_n, only_seed=only_seed)
+                          selection_pool=selection_pool, decode_per_n=decode_per_n, only_seed=only_seed,
+                          external=[parse_external(e) for e in external or []])
+    elif external:
+        raise ValueError("--external is for the eth-ucy benchmark; score other predictions with simmf evaluate")
     elif key in DATASET_BENCHMARKS:
         res = run_dataset_benchmark(key, root, out / key.replace("-", "_"), var or list(VARIANTS),
                                     list(overrides or []), eval_stride=eval_stride, seeds=seeds, results=results,

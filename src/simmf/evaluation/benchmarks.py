@@ -179,7 +179,7 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
                 reuse_checkpoints: bool = False, seeds: int = 1, learning_curve: bool = False,
                 results: str | Path | None = None, command: str = "", mode_selection: str | None = None,
                 selection_pool: int | None = None, decode_per_n: bool = False,
-                only_seed: int | None = None) -> dict[str, Any]:
+                only_seed: int | None = None, external: Sequence[tuple[str, Path]] = ()) -> dict[str, Any]:
     """Preprocess, train every variant with ``seeds`` seeds (0 .. seeds-1; the same data and number of
     optimisation steps for all), evaluate best of 1 / 5 / 20 for each leave-one-out scene; write
     ``out/eth_ucy.md`` / ``eth_ucy.json``, a full report per scene and, with ``results``, one record per
@@ -200,7 +200,12 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
     decodes ``N`` joint modes for each best-of-``N`` with ``N`` = 1 and 5 (ScePT's evaluation repeats its run
     per ``N``) instead of ranking the 20 decoded modes by probability and keeping the first ``N`` (best of 20
     is read from the 20-mode decode either way). The ``"endpoints"`` and ``"medoids"`` rules need it: their best
-    of ``N`` is the first ``N`` picks, not the ``N`` most probable of 20."""
+    of ``N`` is the first ``N`` picks, not the ``N`` most probable of 20.
+
+    ``external`` adds ``(name, predictions file)`` pairs: predictions made by other code (e.g. the original
+    ScePT), replayed by :class:`~simmf.evaluation.external.ExternalForecaster` and scored on the same agents
+    with the same metrics (records with ``modes: "joint"`` and no training fields)."""
+    from simmf.evaluation.external import ExternalForecaster
     from simmf.evaluation.results import from_seeds, merge_records
     from simmf.sources.preprocess import preprocess
 
@@ -244,6 +249,7 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
                 if per_agent_modes:
                     solo = CliqueConfig.preset(clique_preset, **(cfg.clique_overrides | {"max_clique_size": 1}))
                     fcs.append(ModelForecaster(model, solo, 20, f"{v}_per_agent#s{k}"))
+        fcs.extend(ExternalForecaster(path, name, horizon or 12) for name, path in external)
         fcs.append(KinematicForecaster("cv", horizon or 12, hist or 8))
         ev = evaluate(fcs, ds, "test", hist or 8, horizon or 12, stride=1, max_samples=max_eval_samples,
                       full_history=True, num_samples=ETH_UCY_NUM_SAMPLES, progress=progress, keep_samples=2)
@@ -254,10 +260,11 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
         per_scene[scene] = {k: v for k, v in ev.items() if k != "examples"}
         n_agents = int(ev["protocol"]["scored_agents"])
         cv = fcs[-1].name
-        for name in [*variants, *([f"{v}_per_agent" for v in variants] if per_agent_modes else []), cv]:
+        single = [*(name for name, _ in external), cv]
+        for name in [*variants, *([f"{v}_per_agent" for v in variants] if per_agent_modes else []), *single]:
             base = name.removesuffix("_per_agent")
-            runs = [f"{name}#s{k}" for k in range(seeds)] if name != cv else [cv]
-            tr = [training.get(f"{base}#s{k}", {}) for k in range(seeds)] if name != cv else []
+            runs = [f"{name}#s{k}" for k in range(seeds)] if name not in single else [name]
+            tr = [training.get(f"{base}#s{k}", {}) for k in range(seeds)] if name not in single else []
             fields = dict(benchmark="eth_ucy", split=scene, method=base,
                           modes="per_agent" if name.endswith("_per_agent") else ("single" if name == cv
                                                                                  else "joint"),
