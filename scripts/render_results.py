@@ -1305,9 +1305,14 @@ def _target_eth_ucy(results: Path) -> list[tuple[str, str, str]]:
             if a is None or f is None:
                 continue
             oa, of = SCEPT_ORIGINAL_ETH_UCY[split][20]
-            got = [m for m, v, o in (("minADE_20", a.value, oa), ("minFDE_20", f.value, of)) if v < o]
+            # the original is one run: "below" means by more than our seed spread (the README's rule)
+            pairs = (("minADE_20", a, oa), ("minFDE_20", f, of))
+            got = [m for m, r, o in pairs if o - r.value > (r.std or 0.0)]
+            level = [m for m, r, o in pairs if abs(o - r.value) <= (r.std or 0.0)]
             minutes = (a.train_wall_s or 0.0) / 60
-            verdict = "met" if len(got) == 2 else (f"only {got[0]} below" if got else "not met")
+            verdict = "met" if len(got) == 2 else (f"only {got[0]} below beyond the spread" if got else "not met")
+            if level and verdict != "met":
+                verdict += f"; {' and '.join(level)} within noise"
             if len(a.seeds) < 3 and verdict == "met":  # a claim needs 3 seeds (the README's rule)
                 verdict = f"below on both with {len(a.seeds)} seeds: no claim before 3"
             if minutes > ORIGINAL_BUDGET_MIN * 1.1:  # the target's budget is the original's ~40 minutes
