@@ -210,3 +210,32 @@ def test_cli_evaluate_scores_external_predictions(dataset: Path, tmp_path: Path)
     assert m["results"]["orig"]["min_ade_3"] < m["results"]["constant_velocity"]["min_ade_3"] + 1e-9
     bad = CliRunner().invoke(app, ["evaluate", "--data", str(dataset), "--out", str(tmp_path / "r2")])
     assert bad.exit_code != 0 and "--checkpoint or --external" in bad.output
+
+
+class FirstMode(ThreeModes):
+    """Mode 0 of :class:`ThreeModes` alone (its first mode in list order, not its most probable)."""
+
+    name = "first"
+
+    def predict(self, scene: Scene, t: int) -> SamplePrediction:
+        p = super().predict(scene, t)
+        return SamplePrediction(p.agent_index, p.traj[:, :1], p.headings[:, :1], np.ones((len(p.agent_index), 1)),
+                                p.group)
+
+
+def test_first_n_takes_the_files_order_not_the_scores(dataset: Path, tmp_path: Path) -> None:
+    from simmf.evaluation.evaluator import merge_per_n, per_n_name
+
+    ds = DatasetDir(dataset)
+    _export(ds, ThreeModes(), tmp_path / "p.npz")
+    fcs = [ExternalForecaster(tmp_path / "p.npz", "ext", HORIZON),
+           ExternalForecaster(tmp_path / "p.npz", per_n_name("ext", 1), HORIZON, first=1), FirstMode(), ThreeModes()]
+    ev = evaluate(fcs, ds, "test", HIST, HORIZON, stride=3, progress=False, num_samples=(1, 3))
+    by_prob = ev["results"]["ext"]["min_ade_1"]
+    merge_per_n(ev["results"])
+    r = ev["results"]
+    assert r["ext"]["min_ade_1"] == pytest.approx(r["first"]["min_ade_1"], rel=1e-12)  # file order
+    assert by_prob == pytest.approx(r["three"]["min_ade_1"], rel=1e-12) != r["ext"]["min_ade_1"]  # by score
+    assert r["ext"]["min_ade_3"] == pytest.approx(r["three"]["min_ade_3"], rel=1e-12)  # untouched by N = 1
+    with pytest.raises(ValueError, match="first must be >= 1"):
+        ExternalForecaster(tmp_path / "p.npz", "x", HORIZON, first=0)

@@ -264,6 +264,9 @@ def evaluate(
                                                     "ETH/UCY criterion)")] = False,
     best_of: Annotated[str, typer.Option(help="comma list of the N of the best-of-N metrics (default: the "
                                               "suite's 1,2,3,5,10), e.g. 1,5,20 for ETH/UCY")] = "",
+    external_first_n: Annotated[bool, typer.Option(
+        help="best of N of each --external is its first N modes in the file's order (the producer's own N-mode "
+             "output), not its N most probable")] = False,
 ) -> None:
     """Evaluate checkpoints, other code's predictions and baselines: report.md + metrics.json + plots + scene
     pictures."""
@@ -310,6 +313,9 @@ def evaluate(
     for spec in external or []:
         ext_name, path = parse_external(spec)
         fcs.append(ExternalForecaster(path, ext_name, steps))
+        if external_first_n:
+            fcs.extend(ExternalForecaster(path, per_n_name(ext_name, n), steps, first=n)
+                       for n in best or NUM_SAMPLES)
     for b in [x for x in baselines.split(",") if x.strip()]:
         fcs.append(KinematicForecaster(b.strip(), steps, hist))
     ev = run(fcs, ds, split, hist, steps, stride, max_samples, keep_samples=pictures, full_history=full_history,

@@ -204,7 +204,8 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
 
     ``external`` adds ``(name, predictions file)`` pairs: predictions made by other code (e.g. the original
     ScePT), replayed by :class:`~simmf.evaluation.external.ExternalForecaster` and scored on the same agents
-    with the same metrics (records with ``modes: "joint"`` and no training fields)."""
+    with the same metrics (records with ``modes: "joint"`` and no training fields); with ``decode_per_n`` their
+    best of N is the first N modes in the file's order (``ExternalForecaster(first=N)``)."""
     from simmf.evaluation.external import ExternalForecaster
     from simmf.evaluation.results import from_seeds, merge_records
     from simmf.sources.preprocess import preprocess
@@ -249,7 +250,10 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
                 if per_agent_modes:
                     solo = CliqueConfig.preset(clique_preset, **(cfg.clique_overrides | {"max_clique_size": 1}))
                     fcs.append(ModelForecaster(model, solo, 20, f"{v}_per_agent#s{k}"))
-        fcs.extend(ExternalForecaster(path, name, horizon or 12) for name, path in external)
+        for name, path in external:
+            fcs.append(ExternalForecaster(path, name, horizon or 12))
+            if inference.decode_per_n:  # the producer's own N-mode output: its first N modes
+                fcs.extend(ExternalForecaster(path, per_n_name(name, n), horizon or 12, first=n) for n in _PER_N)
         fcs.append(KinematicForecaster("cv", horizon or 12, hist or 8))
         ev = evaluate(fcs, ds, "test", hist or 8, horizon or 12, stride=1, max_samples=max_eval_samples,
                       full_history=True, num_samples=ETH_UCY_NUM_SAMPLES, progress=progress, keep_samples=2)

@@ -18,6 +18,12 @@ prob        [R, K] float      mode scores (joint within a group); best of ``N`` 
 
 Missing modes (NaN) are replaced by a copy of the row's highest-scored mode with score 0, which changes no
 best-of-N value. Scores are normalised to sum to 1 per row. Headings are those of each step's displacement.
+
+Best of N ranks the modes by ``prob``. Code whose own N-mode output is the first N modes of its K-mode output
+(a prefix-consistent selection, as ScePT's greedy one, whose list is not sorted by probability) is scored as it
+scores itself with ``first=N``: the forecaster then returns the first ``N`` modes in the file's order, which
+is what ``--decode-per-n`` asks of the benchmark's externals (one forecaster per N, merged by
+:func:`~simmf.evaluation.evaluator.merge_per_n`).
 """
 
 from __future__ import annotations
@@ -82,11 +88,14 @@ def step_headings(xy0: NDArray[np.float64], traj: NDArray[np.float64],
 class ExternalForecaster:
     """Replays an external predictions file (module docstring) as a forecaster named ``name``.
 
-    ``horizon_steps`` is the number of future steps the evaluator scores (the file's ``T`` may be longer).
+    ``horizon_steps`` is the number of future steps the evaluator scores (the file's ``T`` may be longer);
+    ``first`` keeps only the first ``first`` modes of every row, in the file's order (module docstring).
     :meth:`predict` raises when the file has no row for the scene and timestep asked for, or names an agent
     the scene does not have."""
 
-    def __init__(self, path: str | Path, name: str, horizon_steps: int) -> None:
+    def __init__(self, path: str | Path, name: str, horizon_steps: int, first: int | None = None) -> None:
+        if first is not None and first < 1:
+            raise ValueError(f"first must be >= 1, got {first}")
         self.path = Path(path)
         self.name = name
         try:
@@ -123,6 +132,10 @@ class ExternalForecaster:
             self.traj, self.prob = fill_missing_modes(traj[:, :, :horizon_steps], prob)
         except ExternalPredictionsError as e:
             raise ExternalPredictionsError(f"{self.path}: field 'traj' {e}") from None
+        if first is not None:
+            self.traj, self.prob = self.traj[:, :first], self.prob[:, :first]
+            total = self.prob.sum(axis=1, keepdims=True)
+            self.prob = np.where(total > 0, self.prob / np.where(total > 0, total, 1.0), 1.0 / self.prob.shape[1])
         self.agent_id = arr["agent_id"].astype(str)
         self.group = arr["group"].astype(np.int64)
         self._rows: dict[tuple[str, int], list[int]] = {}
