@@ -239,3 +239,43 @@ def test_first_n_takes_the_files_order_not_the_scores(dataset: Path, tmp_path: P
     assert r["ext"]["min_ade_3"] == pytest.approx(r["three"]["min_ade_3"], rel=1e-12)  # untouched by N = 1
     with pytest.raises(ValueError, match="first must be >= 1"):
         ExternalForecaster(tmp_path / "p.npz", "x", HORIZON, first=0)
+
+
+def test_eth_ucy_benchmark_scores_external_seeds_as_one_method(tmp_path: Path) -> None:
+    """``run_eth_ucy(variants=(), external=[name#s0, name#s1])`` on the real zara1 file (cut short): one record
+    per number whose seeds are the two files' scores, here constant velocity written out and replayed."""
+    from simmf.evaluation.benchmarks import run_eth_ucy
+    from simmf.evaluation.results import read_records
+    from simmf.sources.preprocess import preprocess
+
+    src = shared_data_dir("eth-ucy")
+    root = tmp_path / "raw"
+    for f in sorted(src.glob("*/*.txt")):
+        dst = root / f.parent.name / f.name
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        dst.write_text("".join(f.read_text().splitlines(keepends=True)[:400]))
+    out = tmp_path / "bench"
+    preprocess("eth_ucy", root, out / "cache" / "zara1", progress=False, test_scene="zara1")
+    ds = DatasetDir(out / "cache" / "zara1")
+    cv = KinematicForecaster("cv", 12, 8)
+    rows: dict[str, list] = {k: [] for k in ("scene_id", "time_s", "agent_id", "group", "traj", "prob")}
+    for sid in ds.scene_ids("test"):
+        sc = ds.load("test", sid)
+        for t in range(sc.num_timesteps):
+            p = cv.predict(sc, t)
+            for i, a in enumerate(p.agent_index):
+                rows["scene_id"].append(sid)
+                rows["time_s"].append(sc.timestamps[t])
+                rows["agent_id"].append(sc.agent_ids[a])
+                rows["group"].append(i)
+                rows["traj"].append(p.traj[i])
+                rows["prob"].append(p.prob[i])
+    np.savez(tmp_path / "cv.npz", **{k: np.asarray(v) for k, v in rows.items()})
+    res = run_eth_ucy(root, out, ["zara1"], variants=(), progress=False, results=tmp_path / "r.json",
+                      external=[("cvx#s0", tmp_path / "cv.npz"), ("cvx#s1", tmp_path / "cv.npz")], decode_per_n=True)
+    recs = {(r.method, r.metric): r for r in read_records(tmp_path / "r.json")}
+    for metric in ("min_ade_1", "min_fde_20"):
+        ext, ref = recs[("cvx", metric)], recs[("constant_velocity", metric)]
+        assert ext.modes == "joint" and ext.seeds == pytest.approx([ref.value, ref.value], rel=1e-12)
+        assert ext.train_steps is None
+    assert "cvx" in res["markdown"]

@@ -409,7 +409,8 @@ def benchmark(
     scenes: Annotated[str, typer.Option(help="eth-ucy: comma list of leave-one-out test scenes")] =
     "eth,hotel,univ,zara1,zara2",
     variants: Annotated[str | None, typer.Option(
-        help="comma list of model variants (default: simmf,scept for eth-ucy; all ablation variants else)")] = None,
+        help="comma list of model variants (default: simmf,scept for eth-ucy; all ablation variants else); "
+             "eth-ucy: 'none' scores only --external predictions and constant velocity")] = None,
     eval_stride: Annotated[int, typer.Option(help="interaction / nuscenes-mini: evaluate every k-th timestep")] = 1,
     per_agent: Annotated[bool, typer.Option(help="eth-ucy: also score each model with one-agent cliques")] = True,
     reuse_checkpoints: Annotated[bool, typer.Option(help="eth-ucy: evaluate finished runs in OUT instead of "
@@ -444,9 +445,13 @@ def benchmark(
     _require_positive(eval_stride=eval_stride)
     key = name.replace("_", "-").lower()
     var = [v.strip() for v in variants.split(",") if v.strip()] if variants else None
+    if var == ["none"]:
+        if key != "eth-ucy" or not external:
+            raise ValueError("--variants none is for the eth-ucy benchmark with --external predictions")
+        var = []
     if key == "eth-ucy":
         res = run_eth_ucy(root, out / "eth_ucy", [s.strip() for s in scenes.split(",") if s.strip()],
-                          var or ["simmf", "scept"], list(overrides or []), per_agent_modes=per_agent,
+                          ["simmf", "scept"] if var is None else var, list(overrides or []), per_agent_modes=per_agent,
                           reuse_checkpoints=reuse_checkpoints, seeds=seeds, learning_curve=learning_curve,
                           results=results, command=" ".join(["simmf", *sys.argv[1:]]), mode_selection=mode_selection,
                           selection_pool=selection_pool, decode_per_n=decode_per_n, only_seed=only_seed,

@@ -204,7 +204,8 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
 
     ``external`` adds ``(name, predictions file)`` pairs: predictions made by other code (e.g. the original
     ScePT), replayed by :class:`~simmf.evaluation.external.ExternalForecaster` and scored on the same agents
-    with the same metrics (records with ``modes: "joint"`` and no training fields); with ``decode_per_n`` their
+    with the same metrics (records with ``modes: "joint"`` and no training fields; names ``<method>#s<k>`` are
+    seeds of one method, one record each with their mean ± std); with ``decode_per_n`` their
     best of N is the first N modes in the file's order (``ExternalForecaster(first=N)``)."""
     from simmf.evaluation.external import ExternalForecaster
     from simmf.evaluation.results import from_seeds, merge_records
@@ -214,6 +215,9 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
         raise ValueError(f"seeds must be >= 1, got {seeds}")
     check_only_seed(seeds, only_seed)
     inference = _Inference(mode_selection, selection_pool, decode_per_n)
+    ext_runs: dict[str, list[str]] = {}  # "name#s<k>" externals are seeds of one method, as the variants'
+    for name, _ in external:
+        ext_runs.setdefault(name.split("#")[0], []).append(name)
     out = Path(out)
     per_scene: dict[str, dict[str, Any]] = {}
     timing: dict[str, dict[str, float]] = {}
@@ -264,10 +268,10 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
         per_scene[scene] = {k: v for k, v in ev.items() if k != "examples"}
         n_agents = int(ev["protocol"]["scored_agents"])
         cv = fcs[-1].name
-        single = [*(name for name, _ in external), cv]
+        single = {**ext_runs, cv: [cv]}
         for name in [*variants, *([f"{v}_per_agent" for v in variants] if per_agent_modes else []), *single]:
             base = name.removesuffix("_per_agent")
-            runs = [f"{name}#s{k}" for k in range(seeds)] if name not in single else [name]
+            runs = [f"{name}#s{k}" for k in range(seeds)] if name not in single else single[name]
             tr = [training.get(f"{base}#s{k}", {}) for k in range(seeds)] if name not in single else []
             fields = dict(benchmark="eth_ucy", split=scene, method=base,
                           modes="per_agent" if name.endswith("_per_agent") else ("single" if name == cv
