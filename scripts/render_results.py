@@ -1194,6 +1194,26 @@ def _target_calibration(results: Path) -> list[tuple[str, str, str]]:
                 rows.append((f"ETH/UCY {split}: `scept` within 5 % of the original ScePT at N = 5 and 20 (joint)",
                              f"{label}, 1,274 steps: " + ", ".join(parts) + f" of the original ({seeds} seeds)",
                              "met" if ok else "not met"))
+    rerun = [r for r in _records(results, str(ORIGINAL_RERUN)) if not r.curve]
+    for split in ("zara1", "eth"):
+        parts, ok, n_seeds = [], True, (0, 0)
+        for n in (5, 20):
+            for m in ("ADE", "FDE"):
+                a = _one(rerun, split=split, method="scept", modes="joint", metric=f"min_{m.lower()}_{n}")
+                b = _one(rerun, split=split, method="scept_original", metric=f"min_{m.lower()}_{n}")
+                if a is None or b is None:
+                    ok = False
+                    continue
+                ratio, n_seeds = a.value / b.value, (len(a.seeds), len(b.seeds))
+                parts.append(f"min{m}_{n} {ratio:.2f}×")
+                ok = ok and abs(ratio - 1) <= 0.05
+        if parts:
+            verdict = "met" if ok else "not met"
+            if min(n_seeds) < 3:
+                verdict += f" (the re-run has {n_seeds[1]} seed{'s' * (n_seeds[1] > 1)}: no claim before 3)"
+            rows.append((f"ETH/UCY {split}: `scept` within 5 % of the original ScePT re-run here (same evaluator, "
+                         "same call)", "the `scept` preset, 1,274 steps, own N-mode decodes: " + ", ".join(parts)
+                         + f" of the re-run ({n_seeds[0]} / {n_seeds[1]} seeds)", verdict))
     return rows
 
 
@@ -1357,7 +1377,57 @@ def issue_targets(results: Path) -> str:
                      + [f"| {t} | {m} | {v} |" for t, m, v in rows])
 
 
+#: the original ScePT re-run on this machine type, its test predictions exported and scored by simmf's evaluator
+#: in the same evaluation call as the scept preset (``simmf benchmark eth-ucy ... --external``)
+ORIGINAL_RERUN = Path("diagnostics") / "eth_ucy_scept_original_rerun.json"
+#: the budget of the original's runs, the calibration protocol's (7 epochs of 182 iterations of 256 cliques)
+ORIGINAL_ITERATIONS = 1274
+
+
+def eth_ucy_original_rerun(results: Path) -> str:
+    """The original ScePT re-run here (:data:`ORIGINAL_RERUN`, method ``scept_original``, one record per number
+    over its training seeds), the scept preset scored in the same call, and the original's numbers as quoted by
+    the ScePT-baseline issue; a verdict per number only with 3 seeds on both sides."""
+    path = results / ORIGINAL_RERUN
+    if not path.is_file():
+        return "- Not run yet."
+    recs = [r for r in read_records(path) if not r.curve]
+    lines = ["| split | model | steps | seeds | N = 1 minADE / minFDE | N = 5 | N = 20 | scored agents | "
+             "preset / re-run at N = 5 (ADE, FDE) | at N = 20 |", "|---|---|---|---|---|---|---|---|---|---|"]
+    notes = []
+    for split, quoted in SCEPT_ORIGINAL_ETH_UCY.items():
+        orig = [r for r in recs if r.split == split and r.method == "scept_original"]
+        ours = [r for r in recs if r.split == split and r.method == "scept" and r.modes == "joint"]
+        o20, s20 = _one(orig, metric="min_fde_20"), _one(ours, metric="min_fde_20")
+        if o20 is None:
+            continue
+        lines.append(f"| {split} | original ScePT re-run here (NVlabs code, its pedestrian config), scored by simmf "
+                     f"| {ORIGINAL_ITERATIONS} | {len(o20.seeds)} | "
+                     + " | ".join(_pair(orig, n, {}) for n in (1, 5, 20)) + f" | {o20.scored_agents:,} | 1.00, 1.00 "
+                     "| 1.00, 1.00 |")
+        if s20 is not None:
+            ratios = []
+            for n in (5, 20):
+                pair = [(_one(ours, metric=f"min_{m}_{n}"), _one(orig, metric=f"min_{m}_{n}")) for m in ("ade", "fde")]
+                ratios.append(", ".join(f"{a.value / b.value:.2f}" if a and b else "–" for a, b in pair))
+            lines.append(f"| {split} | `scept` preset (this repo), the same evaluation call | {s20.train_steps} | "
+                         f"{len(s20.seeds)} | " + " | ".join(_pair(ours, n, {}) for n in (1, 5, 20))
+                         + f" | {s20.scored_agents:,} | {ratios[0]} | {ratios[1]} |")
+        lines.append(f"| {split} | original ScePT as quoted by the ScePT-baseline issue (one run) | "
+                     f"{ORIGINAL_ITERATIONS} | 1 | "
+                     + " | ".join(f"{quoted[n][0]:.3f} / {quoted[n][1]:.3f}" for n in (1, 5, 20))
+                     + f" | {SCEPT_ORIGINAL_SCORED_AGENTS[split]:,} | – | – |")
+        if s20 is None:
+            continue
+        if min(len(o20.seeds), len(s20.seeds)) < 3:
+            notes.append(f"{split}: the re-run has {len(o20.seeds)} seed(s); no verdict before 3")
+        else:
+            notes += _verdicts(split, ("`scept` preset", ours), ("original re-run", orig))
+    return "\n".join(lines) + ("\n\n" + "; ".join(notes) + "." if notes else "")
+
+
 RENDERERS["issue_targets"] = issue_targets
+RENDERERS["eth_ucy_original_rerun"] = eth_ucy_original_rerun
 RENDERERS["eth_ucy_per_agent"] = eth_ucy_per_agent
 RENDERERS["eth_ucy_full_vres"] = lambda r: _compare_files(
     r, ("scept, velocity offsets, endpoint selection", "eth_ucy_endpoints_vres.json", "scept"),
