@@ -24,10 +24,10 @@ model_overrides:
   # from [x, z] (see the README's calibration section)
   policy: {hidden: 32, static_context: false, guide_h0_latent: true}
   loss:
-    cvar_gamma: {kind: sigmoid, start: 0.05, end: 0.5, center: 3000.0, width: 1000.0}
+    cvar_gamma: {kind: sigmoid, start: 0.05, end: 0.5, center: 1500.0, width: 500.0}   # gamma_crossover 1500 / divisor 3
     reference: {kind: exponential, start: 1.0, end: 0.1, rate: 0.997}
     kl: {kind: sigmoid, start: 0.0, end: 100.0, center: 400.0, width: 100.0}
-    collision: {kind: sigmoid, start: 1.0, end: 2.0, center: 200.0, width: 100.0}
+    collision: {kind: sigmoid, start: 1.0, end: 2.0, center: 200.0, width: 50.0}   # col_crossover 200 / divisor 4
     collision_alpha: 3.0
 cliques: scept
 clique_overrides:
