@@ -56,6 +56,24 @@ def test_eth_ucy_preset_wires_the_policy_as_scept_for_every_variant() -> None:
         drive = load_model_config(name).policy
         assert drive.static_context and not drive.guide_h0_latent
 
+def test_eth_ucy_annealers_follow_scept_pedestrian_config() -> None:
+    """ScePT's sigmoid annealer is ``start + (finish - start) * sigmoid((step - crossover) / (crossover / divisor))``;
+    its pedestrian config (``clique_ped_config.json``) sets gamma 0.05 -> 0.5 (crossover 1500, divisor 3), KL weight
+    0 -> 100 (400, 4) and collision weight 1 -> 2 (200, 4). The ``eth_ucy`` preset's schedules must give the same
+    values at every step of the budget (the nuScenes gamma crossover, 3000, was once copied here)."""
+    from simmf.training.config import load_train_config
+
+    def scept(start: float, end: float, crossover: float, divisor: float, step: int) -> float:
+        return start + (end - start) / (1.0 + math.exp(-(step - crossover) / (crossover / divisor)))
+
+    loss = load_train_config("eth_ucy", ["model=scept"]).model_config().loss
+    for step in (0, 200, 400, 700, 1000, 1274):
+        assert loss.cvar_gamma.value(step) == pytest.approx(scept(0.05, 0.5, 1500, 3, step), abs=1e-12)
+        assert loss.kl.value(step) == pytest.approx(scept(0.0, 100.0, 400, 4, step), abs=1e-9)
+        assert loss.collision.value(step) == pytest.approx(scept(1.0, 2.0, 200, 4, step), abs=1e-12)
+    assert loss.cvar_gamma.value(1274) == pytest.approx(0.225, abs=1e-3)  # not WTA-like 0.118 at the end
+
+
 
 def test_dict_and_json_round_trip() -> None:
     import json
