@@ -1384,10 +1384,21 @@ ORIGINAL_RERUN = Path("diagnostics") / "eth_ucy_scept_original_rerun.json"
 ORIGINAL_ITERATIONS = 1274
 
 
+#: Further ``scept``-preset arms scored like the re-run's (the same evaluator, agents and ``--decode-per-n``), shown
+#: under it with ratios and verdicts against it: (row label, label in verdicts, file in ``results/diagnostics``).
+ORIGINAL_RERUN_ARMS = (
+    ("`scept` preset with ScePT's pedestrian γ and collision schedules", "preset with ScePT's schedules",
+     "eth_ucy_cal_scept_ped_schedules.json"),
+    ("the same with the collision term off (ScePT's, as it runs)", "schedules and no collision term",
+     "eth_ucy_cal_scept_no_collision.json"),
+)
+
+
 def eth_ucy_original_rerun(results: Path) -> str:
     """The original ScePT re-run here (:data:`ORIGINAL_RERUN`, method ``scept_original``, one record per number
-    over its training seeds), the scept preset scored in the same call, and the original's numbers as quoted by
-    the ScePT-baseline issue; a verdict per number only with 3 seeds on both sides."""
+    over its training seeds), the scept preset scored in the same call, the preset's later arms
+    (:data:`ORIGINAL_RERUN_ARMS`) and the original's numbers as quoted by the ScePT-baseline issue; a verdict per
+    number only with 3 seeds on both sides."""
     path = results / ORIGINAL_RERUN
     if not path.is_file():
         return "- Not run yet."
@@ -1395,34 +1406,45 @@ def eth_ucy_original_rerun(results: Path) -> str:
     lines = ["| split | model | steps | seeds | N = 1 minADE / minFDE | N = 5 | N = 20 | scored agents | "
              "preset / re-run at N = 5 (ADE, FDE) | at N = 20 |", "|---|---|---|---|---|---|---|---|---|---|"]
     notes = []
+    arms: list[tuple[str, str, list[Record]]] = [("`scept` preset (this repo), the same evaluation call",
+                                                  "`scept` preset", [r for r in recs if r.method == "scept"])]
+    for label, short, name in ORIGINAL_RERUN_ARMS:
+        extra = results / "diagnostics" / name
+        if extra.is_file():
+            arms.append((label, short, [r for r in read_records(extra) if r.method == "scept"
+                                                   and not r.curve]))
     for split, quoted in SCEPT_ORIGINAL_ETH_UCY.items():
         orig = [r for r in recs if r.split == split and r.method == "scept_original"]
-        ours = [r for r in recs if r.split == split and r.method == "scept" and r.modes == "joint"]
-        o20, s20 = _one(orig, metric="min_fde_20"), _one(ours, metric="min_fde_20")
+        o20 = _one(orig, metric="min_fde_20")
         if o20 is None:
             continue
         lines.append(f"| {split} | original ScePT re-run here (NVlabs code, its pedestrian config), scored by simmf "
                      f"| {ORIGINAL_ITERATIONS} | {len(o20.seeds)} | "
                      + " | ".join(_pair(orig, n, {}) for n in (1, 5, 20)) + f" | {o20.scored_agents:,} | 1.00, 1.00 "
                      "| 1.00, 1.00 |")
-        if s20 is not None:
+        for label, short, arm in arms:
+            ours = [r for r in arm if r.split == split and r.modes == "joint"]
+            s20 = _one(ours, metric="min_fde_20")
+            if s20 is None:
+                continue
+            if s20.scored_agents != o20.scored_agents:
+                raise ValueError(f"{split}: {short} scored {s20.scored_agents} agents, the re-run "
+                                 f"{o20.scored_agents}: not the same evaluation")
             ratios = []
             for n in (5, 20):
                 pair = [(_one(ours, metric=f"min_{m}_{n}"), _one(orig, metric=f"min_{m}_{n}")) for m in ("ade", "fde")]
                 ratios.append(", ".join(f"{a.value / b.value:.2f}" if a and b else "–" for a, b in pair))
-            lines.append(f"| {split} | `scept` preset (this repo), the same evaluation call | {s20.train_steps} | "
+            lines.append(f"| {split} | {label} | {s20.train_steps} | "
                          f"{len(s20.seeds)} | " + " | ".join(_pair(ours, n, {}) for n in (1, 5, 20))
                          + f" | {s20.scored_agents:,} | {ratios[0]} | {ratios[1]} |")
+            if min(len(o20.seeds), len(s20.seeds)) < 3:
+                notes.append(f"{split}: {short} against a re-run of {len(o20.seeds)} seed(s): no verdict before 3")
+            else:
+                notes += _verdicts(split, (short, ours), ("original re-run", orig))
         lines.append(f"| {split} | original ScePT as quoted by the ScePT-baseline issue (one run) | "
                      f"{ORIGINAL_ITERATIONS} | 1 | "
                      + " | ".join(f"{quoted[n][0]:.3f} / {quoted[n][1]:.3f}" for n in (1, 5, 20))
                      + f" | {SCEPT_ORIGINAL_SCORED_AGENTS[split]:,} | – | – |")
-        if s20 is None:
-            continue
-        if min(len(o20.seeds), len(s20.seeds)) < 3:
-            notes.append(f"{split}: the re-run has {len(o20.seeds)} seed(s); no verdict before 3")
-        else:
-            notes += _verdicts(split, ("`scept` preset", ours), ("original re-run", orig))
     return "\n".join(lines) + ("\n\n" + "; ".join(notes) + "." if notes else "")
 
 

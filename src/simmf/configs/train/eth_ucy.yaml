@@ -2,7 +2,7 @@
 # ScePT's pedestrian configuration (config/clique_ped_config.json of NVlabs/ScePT) for every variant:
 # K = 6, cliques of up to 5 within 4 m over a 13-step propagation, 5 + 5 training modes, its policy wiring
 # (obs LSTM without the history encoding, guide started from [x, z]), CVaR level
-# 0.05 -> 0.5, KL weight 0 -> 100, reference weight 1 -> 0.1, collision weight 1 -> 2 (slope 3),
+# 0.05 -> 0.5, KL weight 0 -> 100, reference weight 1 -> 0.1, no collision term (ScePT's is inert, below),
 # Adam 1.5e-3 decayed 0.9999 per iteration, gradient values clipped at 1, batches of 256 cliques.
 # The budget is a number of optimisation steps (never a wall-clock cap): ScePT's 7 epochs of
 # 1,274 iterations on this machine type.
@@ -27,7 +27,10 @@ model_overrides:
     cvar_gamma: {kind: sigmoid, start: 0.05, end: 0.5, center: 1500.0, width: 500.0}   # gamma_crossover 1500 / divisor 3
     reference: {kind: exponential, start: 1.0, end: 0.1, rate: 0.997}
     kl: {kind: sigmoid, start: 0.0, end: 100.0, center: 400.0, width: 100.0}
-    collision: {kind: sigmoid, start: 1.0, end: 2.0, center: 200.0, width: 50.0}   # col_crossover 200 / divisor 4
+    # ScePT's config asks for a collision weight 1 -> 2 (col_crossover 200 / divisor 4), but its PED_PED_collision
+    # takes the distance as the norm over every edge of the batch at once (torch.linalg.norm without dim), so
+    # sigmoid(3 (0.5 - that norm)) is ~0 whenever a batch holds more than a few pairs: as it runs, the term is off
+    collision: {kind: constant, start: 0.0, end: 0.0}
     collision_alpha: 3.0
 cliques: scept
 clique_overrides:
