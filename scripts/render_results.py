@@ -1438,17 +1438,32 @@ def eth_ucy_original_rerun(results: Path) -> str:
                          f"{len(s20.seeds)} | " + " | ".join(_pair(ours, n, {}) for n in (1, 5, 20))
                          + f" | {s20.scored_agents:,} | {ratios[0]} | {ratios[1]} |")
             if min(len(o20.seeds), len(s20.seeds)) < 3:
-                notes.append(f"{split}: {short} against a re-run of {len(o20.seeds)} seed(s): no verdict before 3")
+                notes.append(f"- {split}: {short} against a re-run of {len(o20.seeds)} seed(s): no verdict before 3.")
             else:
-                notes += _verdicts(split, (short, ours), ("original re-run", orig))
+                notes.append(f"- *{short}* against the re-run: "
+                             + "; ".join(_verdicts(split, (short, ours), ("original re-run", orig))) + ".")
         lines.append(f"| {split} | original ScePT as quoted by the ScePT-baseline issue (one run) | "
                      f"{ORIGINAL_ITERATIONS} | 1 | "
                      + " | ".join(f"{quoted[n][0]:.3f} / {quoted[n][1]:.3f}" for n in (1, 5, 20))
                      + f" | {SCEPT_ORIGINAL_SCORED_AGENTS[split]:,} | – | – |")
-    return "\n".join(lines) + ("\n\n" + "; ".join(notes) + "." if notes else "")
+    return "\n".join(lines) + ("\n\n" + "\n".join(notes) if notes else "")
 
 
 RENDERERS["issue_targets"] = issue_targets
+#: The preset before the pedestrian-schedule fix (the batch-rule run's checkpoints), scored with ``--decode-per-n``
+#: like the arms after it: zara1 from the re-run's evaluation call, eth re-scored.
+BEFORE_SCHEDULES = "eth_ucy_cal_before_schedules.json"
+RENDERERS["eth_ucy_ped_schedules"] = lambda r: _compare_files(
+    r, ("γ centre 3000, width 1000; collision width 100 (before)", BEFORE_SCHEDULES),
+    ("ScePT's pedestrian schedules: γ centre 1500, width 500; collision width 50",
+     "eth_ucy_cal_scept_ped_schedules.json"))
+RENDERERS["eth_ucy_no_collision"] = lambda r: _compare_files(
+    r, ("ScePT's pedestrian schedules, collision 1 → 2", "eth_ucy_cal_scept_ped_schedules.json"),
+    ("the same, no collision term (the preset now)", "eth_ucy_cal_scept_no_collision.json"))
+RENDERERS["eth_ucy_preset_now_vs_before"] = lambda r: _compare_files(
+    r, ("the preset before (γ centre 3000, collision 1 → 2)", BEFORE_SCHEDULES),
+    ("the preset now (ScePT's γ schedule, no collision term)", "eth_ucy_cal_scept_no_collision.json"),
+    splits=("zara1", "eth"))
 RENDERERS["eth_ucy_original_rerun"] = eth_ucy_original_rerun
 RENDERERS["eth_ucy_per_agent"] = eth_ucy_per_agent
 RENDERERS["eth_ucy_full_vres"] = lambda r: _compare_files(
