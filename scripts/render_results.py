@@ -1195,11 +1195,17 @@ def _target_calibration(results: Path) -> list[tuple[str, str, str]]:
                              f"{label}, 1,274 steps: " + ", ".join(parts) + f" of the original ({seeds} seeds)",
                              "met" if ok else "not met"))
     rerun = [r for r in _records(results, str(ORIGINAL_RERUN)) if not r.curve]
+    # the preset as it is now (the last arm of ORIGINAL_RERUN_ARMS that was run), else the one in the re-run's call
+    preset, preset_label = rerun, "the `scept` preset"
+    for label, _short, name in ORIGINAL_RERUN_ARMS:
+        if (results / "diagnostics" / name).is_file():
+            preset = [r for r in _records(results, f"diagnostics/{name}") if not r.curve]
+            preset_label = "the `scept` preset now (ScePT's pedestrian schedules, no collision term)"
     for split in ("zara1", "eth"):
         parts, ok, n_seeds = [], True, (0, 0)
         for n in (5, 20):
             for m in ("ADE", "FDE"):
-                a = _one(rerun, split=split, method="scept", modes="joint", metric=f"min_{m.lower()}_{n}")
+                a = _one(preset, split=split, method="scept", modes="joint", metric=f"min_{m.lower()}_{n}")
                 b = _one(rerun, split=split, method="scept_original", metric=f"min_{m.lower()}_{n}")
                 if a is None or b is None:
                     ok = False
@@ -1212,7 +1218,7 @@ def _target_calibration(results: Path) -> list[tuple[str, str, str]]:
             if min(n_seeds) < 3:
                 verdict += f" (the re-run has {n_seeds[1]} seed{'s' * (n_seeds[1] > 1)}: no claim before 3)"
             rows.append((f"ETH/UCY {split}: `scept` within 5 % of the original ScePT re-run here (same evaluator, "
-                         "same call)", "the `scept` preset, 1,274 steps, own N-mode decodes: " + ", ".join(parts)
+                         "same agents)", f"{preset_label}, 1,274 steps, own N-mode decodes: " + ", ".join(parts)
                          + f" of the re-run ({n_seeds[0]} / {n_seeds[1]} seeds)", verdict))
     return rows
 
