@@ -34,7 +34,12 @@ DOCUMENTS = ("README.md", "docs/ETH_UCY.md")
 AGGLOMERATE = Path("diagnostics") / "eth_ucy_agglomerate.json"
 
 #: The row label of the current calibration run (``results/eth_ucy.json``).
-NOW_LABEL = "`scept` preset (this repo), ScePT's clique split and policy wiring"
+NOW_LABEL = "`scept` preset (this repo): ScePT's clique split, policy wiring and pedestrian schedules"
+#: The calibration run before ScePT's pedestrian schedules joined the ``eth_ucy`` train preset (γ centre 3000, width
+#: 1000; collision weight 1 -> 2; batch size from the 64-sample probe): ``results/eth_ucy.json`` until then.
+CAL_WIRING = Path("diagnostics") / "eth_ucy_cal_wiring.json"
+#: That run's row label where it is the reference (the simmf comparisons made with the same preset).
+WIRING_LABEL = "`scept` preset (this repo), ScePT's clique split and policy wiring"
 
 #: The calibration run of the scept preset before ScePT's policy wiring (``policy.static_context``,
 #: ``policy.guide_h0_latent``) joined the ``eth_ucy`` train preset.
@@ -48,6 +53,8 @@ BEFORE_WIRING = Path("diagnostics") / "eth_ucy_cal_before_wiring.json"
 GUIDE_VELOCITY_RESIDUAL = Path("diagnostics") / "eth_ucy_cal_guide_velocity_residual.json"
 
 CALIBRATION_OTHERS: tuple[tuple[Path, str], ...] = (
+    (CAL_WIRING, "`scept` preset before ScePT's pedestrian schedules (γ centre 3000, collision 1 → 2; batch size "
+                 "from a 64-sample probe; N-mode decodes only at N = 20)"),
     (GUIDE_VELOCITY_RESIDUAL,
      "the preset with `policy.guide_output=velocity_residual` (the guide integrates velocity offsets; probe)"),
     (Path("diagnostics") / "eth_ucy_cal_batch_rule.json",
@@ -117,12 +124,13 @@ SIMMF_FULL_WIRING = Path("diagnostics") / "eth_ucy_simmf_full_wiring.json"
 
 def eth_ucy_simmf_full_wiring(results: Path) -> str:
     """simmf at the full budget with the current ``eth_ucy`` preset (:data:`SIMMF_FULL_WIRING`), the scept preset's
-    calibration run (``results/eth_ucy.json``) and the original ScePT, in the calibration table's columns."""
+    calibration run before the pedestrian schedules (:data:`CAL_WIRING`) and the original ScePT, in the
+    calibration table's columns."""
     path = results / SIMMF_FULL_WIRING
     if not path.is_file():
         return "- Not run yet."
     simmf = [r for r in read_records(path) if not r.curve]
-    now = [r for r in read_records(results / "eth_ucy.json") if not r.curve]
+    now = [r for r in read_records(results / CAL_WIRING) if not r.curve]
     head = ["split", "model", "N = 1 minADE / minFDE", "N = 5", "N = 20", "scored agents", "steps",
             "train wall (min)", "threads", "model / original at N = 5 (ADE, FDE)", "at N = 20"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
@@ -137,7 +145,7 @@ def eth_ucy_simmf_full_wiring(results: Path) -> str:
         assert row is not None
         lines.append(row)
         ref_one = _one(now, split=split, method="scept", modes="joint", metric="min_fde_20")
-        ref = _calibration_row(now, split, f"{NOW_LABEL}, {len(ref_one.seeds) if ref_one else 0} seeds", orig)
+        ref = _calibration_row(now, split, f"{WIRING_LABEL}, {len(ref_one.seeds) if ref_one else 0} seeds", orig)
         if ref is not None:
             lines.append(ref)
         lines.append("| " + " | ".join([
@@ -341,15 +349,15 @@ def eth_ucy_tracking_form(results: Path) -> str:
 
 
 def eth_ucy_batch_rule(results: Path) -> str:
-    """The scept preset at the full budget, 3 seeds: the calibration run (``results/eth_ucy.json``, batch sizes from
-    the 64-sample probe seeded by the training seed) against the same with every sample probed (the rule now;
-    ``results/diagnostics/eth_ucy_cal_batch_rule.json``)."""
+    """The scept preset at the full budget, 3 seeds: the calibration run before the schedules (:data:`CAL_WIRING`,
+    batch sizes from the 64-sample probe seeded by the training seed) against the same with every sample probed (the
+    rule now; ``results/diagnostics/eth_ucy_cal_batch_rule.json``)."""
     path = results / "diagnostics" / "eth_ucy_cal_batch_rule.json"
     if not path.is_file():
         return "- Not run yet."
     arms = []
     for label, recs in (("batch size from a 64-sample probe seeded by the training seed (before)",
-                         read_records(results / "eth_ucy.json")),
+                         read_records(results / CAL_WIRING)),
                         ("batch size from every training sample (now)", read_records(path))):
         arms.append((label, [r for r in recs if r.method == "scept" and r.modes == "joint" and not r.curve]))
     splits = {r.split for r in arms[1][1]}
@@ -565,7 +573,7 @@ def eth_ucy_decoder_lab(results: Path) -> str:
             lines.append(f"| {split} | *for scale:* original ScePT, best of 5 / best of 20 (joint modes) | 1274 | 1 | "
                          f"{orig[5][0]:.3f} / {orig[5][1]:.3f}; {orig[20][0]:.3f} / {orig[20][1]:.3f} | "
                          f"{SCEPT_ORIGINAL_SCORED_AGENTS[split]:,} | – |")
-        cal = [r for r in read_records(results / "eth_ucy.json") if not r.curve and r.method == "scept"
+        cal = [r for r in read_records(results / CAL_WIRING) if not r.curve and r.method == "scept"
                and r.modes == "joint" and r.split == split]
         if cal:
             lines.append(f"| {split} | *for scale:* the `scept` preset, best of 20 (joint modes) | "
@@ -1197,7 +1205,7 @@ def _target_calibration(results: Path) -> list[tuple[str, str, str]]:
     rerun = [r for r in _records(results, str(ORIGINAL_RERUN)) if not r.curve]
     # the preset as it is now (the last arm of ORIGINAL_RERUN_ARMS that was run), else the one in the re-run's call
     preset, preset_label = rerun, "the `scept` preset"
-    for label, _short, name in ORIGINAL_RERUN_ARMS:
+    for _label, _short, name in ORIGINAL_RERUN_ARMS:
         if (results / "diagnostics" / name).is_file():
             preset = [r for r in _records(results, f"diagnostics/{name}") if not r.curve]
             preset_label = "the `scept` preset now (ScePT's pedestrian schedules, no collision term)"
@@ -1466,6 +1474,52 @@ RENDERERS["eth_ucy_ped_schedules"] = lambda r: _compare_files(
 RENDERERS["eth_ucy_no_collision"] = lambda r: _compare_files(
     r, ("ScePT's pedestrian schedules, collision 1 → 2", "eth_ucy_cal_scept_ped_schedules.json"),
     ("the same, no collision term (the preset now)", "eth_ucy_cal_scept_no_collision.json"))
+#: Two more of ScePT's behaviours as its code runs them, each probed on the preset now (zara1, 3 seeds, full budget,
+#: ``--decode-per-n``): (title, arm label, file in ``results/diagnostics``).
+AS_IT_RUNS_PROBES = (
+    ("untrained middle layers", "+ `latent.potential_frozen_middle`, `policy.head_frozen_middle`",
+     "eth_ucy_now_frozen_middle.json"),
+    ("tracking term from the last decoded mode", "+ `loss.tracking_form=scept`", "eth_ucy_now_tracking_scept.json"),
+)
+
+
+def eth_ucy_as_it_runs_probes(results: Path) -> str:
+    """The preset now (:data:`ORIGINAL_RERUN_ARMS`' last file) against each of :data:`AS_IT_RUNS_PROBES`."""
+    now = ("the preset now", ORIGINAL_RERUN_ARMS[-1][2])
+    parts = []
+    for title, label, name in AS_IT_RUNS_PROBES:
+        parts.append(f"*{title[0].upper()}{title[1:]}:*\n\n" + _compare_files(results, now, (label, name)))
+    return "\n\n".join(parts)
+
+
+RENDERERS["eth_ucy_as_it_runs_probes"] = eth_ucy_as_it_runs_probes
+
+
+def eth_ucy_group_errors(results: Path) -> str:
+    """``results/diagnostics/eth_ucy_group_errors.json`` (``scripts/eth_ucy_group_errors.py``): best of N by the
+    size of the group each model predicted an agent in, mean ± std over seeds."""
+    path = results / "diagnostics" / "eth_ucy_group_errors.json"
+    if not path.is_file():
+        return "- Not run yet."
+    body = json.loads(path.read_text())
+    labels = {"scept_original": "original ScePT re-run here", "scept": "`scept` preset now"}
+    ns = body["best_of"]
+    lines = ["| split | model | seeds | agents | " + " | ".join(f"N = {n} minADE / minFDE" for n in ns) + " |",
+             "|" + "---|" * (4 + len(ns))]
+    for group in ("all", "alone", "in a clique"):
+        for name, d in body["methods"].items():
+            row = d["groups"][group]
+
+            def cell(metric: str, row: dict = row) -> str:
+                return f"{row[metric]['mean']:.3f} ± {row[metric]['std']:.3f}"
+
+            lines.append(f"| {body['split']} | {labels.get(name, name)}, {group} | {len(d['seeds'])} | "
+                         f"{row['agents']['mean']:,.0f} | "
+                         + " | ".join(f"{cell(f'min_ade_{n}')} / {cell(f'min_fde_{n}')}" for n in ns) + " |")
+    return "\n".join(lines) + f"\n\n*Command: `{body['command']}`.*"
+
+
+RENDERERS["eth_ucy_group_errors"] = eth_ucy_group_errors
 RENDERERS["eth_ucy_preset_now_vs_before"] = lambda r: _compare_files(
     r, ("the preset before (γ centre 3000, collision 1 → 2)", BEFORE_SCHEDULES),
     ("the preset now (ScePT's γ schedule, no collision term)", "eth_ucy_cal_scept_no_collision.json"),
