@@ -61,8 +61,8 @@ def test_eth_ucy_annealers_follow_scept_pedestrian_config() -> None:
     its pedestrian config (``clique_ped_config.json``) sets gamma 0.05 -> 0.5 (crossover 1500, divisor 3) and KL
     weight 0 -> 100 (400, 4). The ``eth_ucy`` preset's schedules must give the same values at every step of the budget
     (the nuScenes gamma crossover, 3000, was once copied here). The config's collision weight (1 -> 2) multiplies a
-    term that is ~0 as ScePT computes it (see :func:`test_scept_pedestrian_collision_term_is_inert_as_it_runs`):
-    the preset has none."""
+    term that is ~0 as ScePT computes it (its ``PED_PED_collision`` takes one norm over all the batch's edges; see
+    the preset's comment): the preset has none."""
     from simmf.training.config import load_train_config
 
     def scept(start: float, end: float, crossover: float, divisor: float, step: int) -> float:
@@ -75,21 +75,6 @@ def test_eth_ucy_annealers_follow_scept_pedestrian_config() -> None:
         assert loss.collision.value(step) == 0.0
     assert loss.cvar_gamma.value(1274) == pytest.approx(0.225, abs=1e-3)  # not WTA-like 0.118 at the end
 
-
-def test_scept_pedestrian_collision_term_is_inert_as_it_runs() -> None:
-    """ScePT's ``PED_PED_collision`` computes ``sigmoid(alpha * ((S1 + S2) / 2 - torch.linalg.norm(p1 - p2)))`` on
-    all the batch's edges at once, and ``torch.linalg.norm`` without ``dim`` is the norm of the whole [E, 2] block.
-    Re-stated here on a toy batch: one pair in contact (0.3 m apart, sizes 0.5 m) among ordinary pairs 1-3 m apart
-    gets a penalty of ~0, where the per-pair distance would give ~0.6: the term ScePT trains with is ~0."""
-    import torch
-
-    gen = torch.Generator().manual_seed(0)
-    offsets = torch.rand(60, 1, generator=gen) * 2.0 + 1.0  # 60 ordered pairs 1-3 m apart ...
-    d = torch.cat([torch.tensor([[0.3]]), offsets]) * torch.tensor([[1.0, 0.0]])  # ... and one 0.3 m apart
-    size = torch.full((61,), 0.5)
-    as_it_runs = torch.sigmoid(3.0 * ((size + size) / 2 - torch.linalg.norm(d)))  # the norm over every edge
-    per_pair = torch.sigmoid(3.0 * ((size + size) / 2 - torch.linalg.norm(d, dim=-1)))
-    assert per_pair[0] > 0.6 and float(as_it_runs.max()) < 1e-15
 
 
 
