@@ -1474,8 +1474,8 @@ RENDERERS["eth_ucy_ped_schedules"] = lambda r: _compare_files(
 RENDERERS["eth_ucy_no_collision"] = lambda r: _compare_files(
     r, ("ScePT's pedestrian schedules, collision 1 → 2", "eth_ucy_cal_scept_ped_schedules.json"),
     ("the same, no collision term (the preset now)", "eth_ucy_cal_scept_no_collision.json"))
-#: Two more of ScePT's behaviours as its code runs them, each probed on the preset now (zara1, 3 seeds, full budget,
-#: ``--decode-per-n``): (title, arm label, file in ``results/diagnostics``).
+#: Two more of ScePT's behaviours as its code runs them, each probed on the preset now (3 seeds, full budget,
+#: ``--decode-per-n``, on the splits its file holds): (title, arm label, file in ``results/diagnostics``).
 AS_IT_RUNS_PROBES = (
     ("untrained middle layers", "+ `latent.potential_frozen_middle`, `policy.head_frozen_middle`",
      "eth_ucy_now_frozen_middle.json"),
@@ -1488,7 +1488,10 @@ def eth_ucy_as_it_runs_probes(results: Path) -> str:
     now = ("the preset now", ORIGINAL_RERUN_ARMS[-1][2])
     parts = []
     for title, label, name in AS_IT_RUNS_PROBES:
-        parts.append(f"*{title[0].upper()}{title[1:]}:*\n\n" + _compare_files(results, now, (label, name)))
+        probe = results / "diagnostics" / name
+        splits = tuple(sorted({r.split for r in read_records(probe)}, key=lambda sp: (sp != "zara1", sp))) \
+            if probe.is_file() else ("zara1",)
+        parts.append(f"*{title[0].upper()}{title[1:]}:*\n\n" + _compare_files(results, now, (label, name), splits))
     return "\n\n".join(parts)
 
 
