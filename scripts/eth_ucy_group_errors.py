@@ -30,6 +30,7 @@ from simmf.cliques import CliqueConfig
 from simmf.evaluation.evaluator import _scored_agents
 from simmf.evaluation.external import ExternalForecaster
 from simmf.evaluation.forecasters import Forecaster, ModelForecaster
+from simmf.metrics.displacement import ade_fde_per_mode
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.training.checkpoint import load_checkpoint
 from simmf.training.config import load_train_config
@@ -69,9 +70,9 @@ def per_agent_errors(ds: DatasetDir, fcs: dict[str, Forecaster]) -> dict[str, di
             size = np.bincount(p.group)[p.group]
             pos = {int(a): i for i, a in enumerate(p.agent_index)}
             r = np.array([pos[int(a)] for a in agents], np.int64)
-            err = np.linalg.norm(p.traj[r] - gt[:, None], axis=-1)  # [A, K, T]
-            parts[name]["ade"].append(err.mean(-1))
-            parts[name]["fde"].append(err[..., -1])
+            ade, fde = ade_fde_per_mode(p.traj[r], gt)  # [A, K] each, the evaluator's metric code
+            parts[name]["ade"].append(ade)
+            parts[name]["fde"].append(fde)
             parts[name]["group"].append(size[r])
     return {n: {k: np.concatenate(v) for k, v in d.items()} for n, d in parts.items()}
 
