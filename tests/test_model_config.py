@@ -62,7 +62,7 @@ def test_eth_ucy_annealers_follow_scept_pedestrian_config() -> None:
     weight 0 -> 100 (400, 4). The ``eth_ucy`` preset's schedules must give the same values at every step of the budget
     (the nuScenes gamma crossover, 3000, was once copied here). The config's collision weight (1 -> 2) multiplies a
     term that is ~0 as ScePT computes it (its ``PED_PED_collision`` takes one norm over all the batch's edges; see
-    the preset's comment): the preset has none."""
+    the preset's comment): the preset has none. Its tracking term is ScePT's, from the last decoded mode."""
     from simmf.training.config import load_train_config
 
     def scept(start: float, end: float, crossover: float, divisor: float, step: int) -> float:
@@ -74,6 +74,8 @@ def test_eth_ucy_annealers_follow_scept_pedestrian_config() -> None:
         assert loss.kl.value(step) == pytest.approx(scept(0.0, 100.0, 400, 4, step), abs=1e-9)
         assert loss.collision.value(step) == 0.0
     assert loss.cvar_gamma.value(1274) == pytest.approx(0.225, abs=1e-3)  # not WTA-like 0.118 at the end
+    assert loss.tracking_form == "scept"
+    assert load_model_config("scept").loss.tracking_form == "mean"  # the driving preset keeps ours
 
 
 

@@ -2,7 +2,8 @@
 # ScePT's pedestrian configuration (config/clique_ped_config.json of NVlabs/ScePT) for every variant:
 # K = 6, cliques of up to 5 within 4 m over a 13-step propagation, 5 + 5 training modes, its policy wiring
 # (obs LSTM without the history encoding, guide started from [x, z]), CVaR level
-# 0.05 -> 0.5, KL weight 0 -> 100, reference weight 1 -> 0.1, no collision term (ScePT's is inert, below),
+# 0.05 -> 0.5, KL weight 0 -> 100, reference weight 1 -> 0.1, its tracking term from the last decoded mode,
+# no collision term (ScePT's is inert, below),
 # Adam 1.5e-3 decayed 0.9999 per iteration, gradient values clipped at 1, batches of 256 cliques.
 # The budget is a number of optimisation steps (never a wall-clock cap): ScePT's 7 epochs of
 # 1,274 iterations on this machine type.
@@ -32,6 +33,10 @@ model_overrides:
     # sigmoid(3 (0.5 - that norm)) is ~0 whenever a batch holds more than a few pairs: as it runs, the term is off
     collision: {kind: constant, start: 0.0, end: 0.0}
     collision_alpha: 3.0
+    # ScePT's tracking term as its decoder computes it: from the last decoded mode only, per type the norm of the
+    # rollout-minus-guide positions over the batch's agents divided by their number (3 seeds at the full budget:
+    # better best of 1 on zara1 and best of 20 on eth beyond the spread, within noise elsewhere)
+    tracking_form: scept
 cliques: scept
 clique_overrides:
   horizon_steps: 13
