@@ -13,10 +13,22 @@ parametrised. Decoders:
   from ``[x, one-hot z]``, input ``[ReLU(Linear(x)), one-hot z]``) with ``policy.guide_output: position``
   (ScePT's: each step's output is the waypoint);
 * ``guide_velocity_residual``: the same guide with ``policy.guide_output: velocity_residual`` (each step's output
-  is a velocity offset from the current velocity, integrated).
+  is a velocity offset from the current velocity, integrated);
+* ``scept_single``: ScePT's whole single-agent path as its pedestrian code runs it for an agent alone in its clique
+  (``clique_guided_policy_net`` of NVlabs/ScePT with ``clique_ped_config.json``), built here from its description
+  (see :class:`ScePTSingle`): its own history encoder (pre-encoder MLP 4 -> 64 -> 32 -> 16 whose middle layer is
+  never trained, LSTM 32, dropout 0.25), its guide (GRU(128) fed the constant ``[x, one-hot z]`` and started from
+  ``Linear([x, z])``, waypoints from ``Linear(128 -> 2)``), its controller (an obs LSTM(32) whose input is zero for
+  a lone agent, started from ``Linear`` maps of the current state; action ``tanh(MLP) * 5`` m/s^2 from the state
+  relative to the last waypoint, the gap to the next one, the agent's size, the obs LSTM's output and z; MLP
+  [128, 64] whose middle layer is never trained) and double-integrator dynamics. Each mode's loss is ScePT's:
+  ``||rollout - future||_F + reference(step) * ||guide - future||_F`` (reference 1 -> 0.1 by 0.997 per step),
+  plus its tracking term from the last mode; the winner-takes-all is over that sum.
 
 Windows are the *criterion 1* ones (all 8 history and 12 future frames) of every training and test sample of the
-benchmark cache; the test scores are minADE_K / minFDE_K (:mod:`simmf.metrics`) over all K modes.
+benchmark cache; the test scores are minADE_K / minFDE_K (:mod:`simmf.metrics`) over all K modes, for all test
+windows (split ``<split>``) and for the agents alone in their clique under the preset's clique rule (split
+``<split>/alone``; for those, ScePT's joint modes are the K categories themselves).
 
 Usage::
 
@@ -31,6 +43,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import itertools
 import sys
 import time
 from pathlib import Path
@@ -53,22 +66,27 @@ from simmf.scene.types import AgentType
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.training.data import SampleIndex
 
-DECODERS = ("mlp", "guide_position", "guide_velocity_residual")
+DECODERS = ("mlp", "guide_position", "guide_velocity_residual", "scept_single")
 BATCH_WINDOWS = 256
 LR = 1.5e-3
 ENC_HIDDEN = 32
 GUIDE_HIDDEN = 128
+#: ScePT's pedestrian settings (``clique_ped_config.json``): pre-encoder output, obs-LSTM width, action MLP, the
+#: acceleration limit (m/s^2), the default pedestrian size (m), history dropout, reference weight 1 -> 0.1.
+SCEPT_PRE_ENC, SCEPT_OBS_HIDDEN, SCEPT_FC, SCEPT_ACC_LIMIT = 16, 32, (128, 64), 5.0
+SCEPT_SIZE_M, SCEPT_DROPOUT, SCEPT_REF = (0.5, 0.5), 0.25, (1.0, 0.1, 0.997)
 
 
-def windows(root: Path, split: str) -> tuple[Tensor, Tensor]:
+def windows(root: Path, split: str) -> tuple[Tensor, Tensor, Tensor]:
     """Criterion-1 windows of ``split`` of the dataset at ``root``: histories ``[W, 8, 5]`` (agent frame: x, y,
-    heading, vx, vy) and futures ``[W, 12, 2]`` (m)."""
+    heading, vx, vy), futures ``[W, 12, 2]`` (m) and whether each agent is alone in its clique ``[W]`` (the
+    ``eth_ucy`` preset's clique rule for the ``scept`` variant)."""
     cfg = variant_config("scept", "eth_ucy", [], root, Path("unused"))
     mc = cfg.model_config()
     tm = mc.time
     ds, former = DatasetDir(root), CliqueFormer(cfg.clique_config())
     index = SampleIndex(ds, split, tm.history_frames, tm.horizon_steps, 1, tm.horizon_steps)
-    hs, ys = [], []
+    hs, ys, alone = [], [], []
     for smp in tqdm(index.samples, desc=f"{root.name} {split} windows", leave=False):
         sc = ds.load(split, smp.scene_id)
         b = build_clique_batch(sc, smp.t, former.form(sc, smp.t).clique_ids, mc)
@@ -76,9 +94,12 @@ def windows(root: Path, split: str) -> tuple[Tensor, Tensor]:
         if bool(full.any()):
             hs.append(b.hist[full, :, :5])
             ys.append(b.fut[full, :, :2])
+            ac = b.agent_clique
+            counts = torch.bincount(ac[ac >= 0], minlength=1)
+            alone.append(((ac >= 0) & (counts[ac.clamp(min=0)] == 1))[full])
     if not hs:
         raise ValueError(f"{root}: split {split!r} has no window with a full history and future")
-    return torch.cat(hs).float(), torch.cat(ys).float()
+    return torch.cat(hs).float(), torch.cat(ys).float(), torch.cat(alone)
 
 
 class Lab(nn.Module):
@@ -115,29 +136,106 @@ class Lab(nn.Module):
         return torch.stack(out, 1).reshape(w, self.k, self.horizon, 2)
 
 
+def _simplelinear(n_in: int, hidden: tuple[int, ...], n_out: int) -> nn.ModuleList:
+    """ScePT's ``simplelinear``: ``Linear(n_in, h0)``, then ``Linear(h_i, h_i+1)`` for the middle layers, then
+    ``Linear(h_last, n_out)``, ReLU between them. ScePT keeps the middle layers in a plain list, so they are never
+    trained: here they are built the same way and frozen."""
+    layers = nn.ModuleList([nn.Linear(n_in, hidden[0]),
+                            *(nn.Linear(a, b) for a, b in itertools.pairwise(hidden)),
+                            nn.Linear(hidden[-1], n_out)])
+    for mid in list(layers)[1:-1]:
+        mid.requires_grad_(False)
+    return layers
+
+
+def _run_simplelinear(layers: nn.ModuleList, x: Tensor) -> Tensor:
+    for i, layer in enumerate(layers):
+        x = layer(x if i == 0 else torch.relu(x))
+    return x
+
+
+class ScePTSingle(nn.Module):
+    """ScePT's pedestrian decoder for an agent alone in its clique (module docstring, ``scept_single``):
+    histories ``[W, 8, 5]`` -> (rollouts, guide waypoints, tracking term), the first two ``[W, K, T, 2]`` (m)."""
+
+    size_m: Tensor
+
+    def __init__(self, k: int, horizon: int, dt: float) -> None:
+        super().__init__()
+        self.k, self.horizon, self.dt = k, horizon, dt
+        self.pre = _simplelinear(4, (64, 32), SCEPT_PRE_ENC)
+        self.lstm = nn.LSTM(SCEPT_PRE_ENC, ENC_HIDDEN, batch_first=True)
+        self.drop = nn.Dropout(SCEPT_DROPOUT)
+        xz = ENC_HIDDEN + k
+        self.guide_h0 = nn.Linear(xz, GUIDE_HIDDEN)
+        self.guide = nn.GRU(xz, GUIDE_HIDDEN, batch_first=True)
+        self.guide_proj = nn.Linear(GUIDE_HIDDEN, 2)
+        self.obs_h0, self.obs_c0 = nn.Linear(4, SCEPT_OBS_HIDDEN), nn.Linear(4, SCEPT_OBS_HIDDEN)
+        self.obs_lstm = nn.LSTMCell(ENC_HIDDEN, SCEPT_OBS_HIDDEN)
+        self.action = _simplelinear(4 + 2 + 2 + SCEPT_OBS_HIDDEN + k, SCEPT_FC, 2)
+        self.register_buffer("size_m", torch.tensor(SCEPT_SIZE_M), persistent=False)
+
+    def forward(self, hist: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        w, k, t_h = hist.shape[0], self.k, self.horizon
+        state_hist = hist[..., [0, 1, 3, 4]]  # x, y, vx, vy relative to the current position
+        x = self.drop(self.lstm(_run_simplelinear(self.pre, state_hist))[0][:, -1])  # [W, 32]
+        z = F.one_hot(torch.arange(k).repeat(w), k).to(x.dtype)  # rows: (window, category)
+        xz = torch.cat([x.repeat_interleave(k, 0), z], -1)
+        wp = self.guide_proj(self.guide(xz[:, None].expand(-1, t_h, -1), self.guide_h0(xz)[None])[0])  # [R, T, 2]
+        s0 = state_hist[:, -1].repeat_interleave(k, 0)  # [R, 4]: (0, 0, vx, vy)
+        h, c = self.obs_h0(s0), self.obs_c0(s0)
+        zeros = s0.new_zeros((s0.shape[0], ENC_HIDDEN))  # a lone agent observes no neighbour
+        size = self.size_m.expand(s0.shape[0], 2)
+        p, v, out, tracking = s0[:, :2], s0[:, 2:], [], s0.new_zeros(())
+        last = torch.arange(s0.shape[0]) % k == k - 1  # ScePT's decoder keeps the last mode's tracking term
+        for t in range(t_h):
+            rel = s0 if t == 0 else torch.cat([p - wp[:, t - 1], v], -1)
+            tracking = tracking + torch.linalg.norm(rel[last, :2]) / w
+            h, c = self.obs_lstm(zeros, (h, c))
+            a = torch.tanh(_run_simplelinear(self.action, torch.cat([rel, wp[:, t] - p, size, h, z], -1)))
+            a = a * SCEPT_ACC_LIMIT
+            p, v = p + (v + 0.5 * a * self.dt) * self.dt, v + a * self.dt
+            out.append(p)
+        return torch.stack(out, 1).reshape(w, k, t_h, 2), wp.reshape(w, k, t_h, 2), tracking
+
+
 def train_and_score(decoder: str, seed: int, steps: int, k: int, dt: float, train: tuple[Tensor, Tensor],
-                    test: tuple[Tensor, Tensor]) -> tuple[float, float, float]:
-    """Train one decoder with winner-takes-all for ``steps`` steps -> (test minADE_K, minFDE_K, train seconds)."""
+                    test: tuple[Tensor, Tensor], test_alone: Tensor) -> tuple[float, float, float, float, float]:
+    """Train one decoder with winner-takes-all for ``steps`` steps -> (test minADE_K, minFDE_K, the same over the
+    agents alone in their clique, train seconds)."""
     torch.manual_seed(seed)
     (hx, hy), (tx, ty) = train, test
-    net = Lab(decoder, k, hy.shape[1], dt)
+    net: nn.Module = ScePTSingle(k, hy.shape[1], dt) if decoder == "scept_single" else Lab(decoder, k, hy.shape[1], dt)
     opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=LR)
     gen = torch.Generator().manual_seed(seed)
     t0 = time.perf_counter()
     net.train()
-    for _ in tqdm(range(steps), desc=f"{decoder} seed {seed}", leave=False):
+    for step in tqdm(range(steps), desc=f"{decoder} seed {seed}", leave=False):
         i = torch.randint(0, hx.shape[0], (BATCH_WINDOWS,), generator=gen)
-        err = net(hx[i]) - hy[i][:, None]
-        loss = torch.sqrt((err * err).sum((-1, -2)) + 1e-9).min(1).values.mean()  # ||.||_F of the best mode
+        if isinstance(net, ScePTSingle):  # ScePT's mode loss: rollout + reference(step) * guide, plus tracking
+            roll, wp, tracking = net(hx[i])
+            ref = max(SCEPT_REF[1], SCEPT_REF[0] * SCEPT_REF[2] ** step)
+            per_mode = _frobenius(roll - hy[i][:, None]) + ref * _frobenius(wp - hy[i][:, None])
+            loss = per_mode.min(1).values.mean() + tracking
+        else:
+            loss = _frobenius(net(hx[i]) - hy[i][:, None]).min(1).values.mean()  # ||.||_F of the best mode
         opt.zero_grad()
         loss.backward()
         opt.step()
     wall = time.perf_counter() - t0
     net.eval()
     with torch.no_grad():
-        pred = torch.cat([net(tx[j:j + 512]) for j in range(0, tx.shape[0], 512)]).double().numpy()
+        chunks = [net(tx[j:j + 512]) for j in range(0, tx.shape[0], 512)]
+        pred = torch.cat([c[0] if isinstance(c, tuple) else c for c in chunks]).double().numpy()
     gt = ty.double().numpy()
-    return float(np.mean(min_ade(pred, gt))), float(np.mean(min_fde(pred, gt))), wall
+    ade, fde = min_ade(pred, gt), min_fde(pred, gt)
+    alone = test_alone.numpy()
+    return float(np.mean(ade)), float(np.mean(fde)), float(np.mean(ade[alone])), float(np.mean(fde[alone])), wall
+
+
+def _frobenius(err: Tensor) -> Tensor:
+    """``||err||_F`` over steps and x/y of ``[..., T, 2]`` errors (m)."""
+    return torch.sqrt((err * err).sum((-1, -2)) + 1e-9)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -164,18 +262,20 @@ def main(argv: list[str] | None = None) -> int:
         if not root.is_dir():
             ap.error(f"--cache: {root} is not a preprocessed dataset directory")
         dt = variant_config("scept", "eth_ucy", [], root, Path("unused")).model_config().time.dt
-        train, test = windows(root, "train"), windows(root, "test")
+        train, (th, ty, alone) = windows(root, "train")[:2], windows(root, "test")
         for decoder in decoders:
-            runs = [train_and_score(decoder, s, a.steps, a.modes, dt, train, test) for s in range(a.seeds)]
-            common = {"benchmark": "eth_ucy_decoder_lab", "split": split, "method": decoder, "modes": "per_agent",
-                      "scored_agents": int(test[0].shape[0]), "train_steps": a.steps,
-                      "train_wall_s": float(np.mean([r[2] for r in runs])), "threads": 1, "date": today,
-                      "command": command}
-            recs = [from_seeds([r[0] for r in runs], metric=f"min_ade_{a.modes}", **common),
-                    from_seeds([r[1] for r in runs], metric=f"min_fde_{a.modes}", **common)]
-            merge_records(a.results, recs)
-            print(f"| {split} | {decoder} | {a.seeds} | {recs[0].value:.3f} ± {recs[0].std:.3f} / "
-                  f"{recs[1].value:.3f} ± {recs[1].std:.3f} | {test[0].shape[0]} |", flush=True)
+            runs = [train_and_score(decoder, s, a.steps, a.modes, dt, train, (th, ty), alone)
+                    for s in range(a.seeds)]
+            for name, col, n in ((split, 0, int(th.shape[0])), (f"{split}/alone", 2, int(alone.sum()))):
+                common = {"benchmark": "eth_ucy_decoder_lab", "split": name, "method": decoder,
+                          "modes": "per_agent", "scored_agents": n, "train_steps": a.steps,
+                          "train_wall_s": float(np.mean([r[4] for r in runs])), "threads": 1, "date": today,
+                          "command": command}
+                recs = [from_seeds([r[col] for r in runs], metric=f"min_ade_{a.modes}", **common),
+                        from_seeds([r[col + 1] for r in runs], metric=f"min_fde_{a.modes}", **common)]
+                merge_records(a.results, recs)
+                print(f"| {name} | {decoder} | {a.seeds} | {recs[0].value:.3f} ± {recs[0].std:.3f} / "
+                      f"{recs[1].value:.3f} ± {recs[1].std:.3f} | {n} |", flush=True)
     return 0
 
 

@@ -34,7 +34,8 @@ DOCUMENTS = ("README.md", "docs/ETH_UCY.md")
 AGGLOMERATE = Path("diagnostics") / "eth_ucy_agglomerate.json"
 
 #: The row label of the current calibration run (``results/eth_ucy.json``).
-NOW_LABEL = "`scept` preset (this repo): ScePT's clique split, policy wiring and pedestrian schedules"
+NOW_LABEL = ("`scept` preset (this repo): ScePT's clique split, policy wiring, pedestrian schedules and tracking "
+             "term")
 #: The calibration run before ScePT's pedestrian schedules joined the ``eth_ucy`` train preset (γ centre 3000, width
 #: 1000; collision weight 1 -> 2; batch size from the 64-sample probe): ``results/eth_ucy.json`` until then.
 CAL_WIRING = Path("diagnostics") / "eth_ucy_cal_wiring.json"
@@ -52,7 +53,14 @@ BEFORE_WIRING = Path("diagnostics") / "eth_ucy_cal_before_wiring.json"
 #: every training sample).
 GUIDE_VELOCITY_RESIDUAL = Path("diagnostics") / "eth_ucy_cal_guide_velocity_residual.json"
 
+#: The calibration run before ScePT's tracking term joined the ``eth_ucy`` train preset (``results/eth_ucy.json``
+#: until then, without its learning curve): the preset the probes of ScePT's "as it runs" behaviours were added to.
+BEFORE_TRACKING = "eth_ucy_cal_scept_no_collision.json"
+
 CALIBRATION_OTHERS: tuple[tuple[Path, str], ...] = (
+    (Path("diagnostics") / BEFORE_TRACKING,
+     "`scept` preset before ScePT's tracking term (its schedules, no collision term; tracking averaged over every "
+     "decoded mode)"),
     (CAL_WIRING, "`scept` preset before ScePT's pedestrian schedules (γ centre 3000, collision 1 → 2; batch size "
                  "from a 64-sample probe; N-mode decodes only at N = 20)"),
     (GUIDE_VELOCITY_RESIDUAL,
@@ -1208,7 +1216,7 @@ def _target_calibration(results: Path) -> list[tuple[str, str, str]]:
     for _label, _short, name in ORIGINAL_RERUN_ARMS:
         if (results / "diagnostics" / name).is_file():
             preset = [r for r in _records(results, f"diagnostics/{name}") if not r.curve]
-            preset_label = "the `scept` preset now (ScePT's pedestrian schedules, no collision term)"
+            preset_label = "the `scept` preset now (ScePT's pedestrian schedules and tracking term, no collision term)"
     for split in ("zara1", "eth"):
         parts, ok, n_seeds = [], True, (0, 0)
         for n in (5, 20):
@@ -1404,7 +1412,9 @@ ORIGINAL_RERUN_ARMS = (
     ("`scept` preset with ScePT's pedestrian γ and collision schedules", "preset with ScePT's schedules",
      "eth_ucy_cal_scept_ped_schedules.json"),
     ("the same with the collision term off (ScePT's, as it runs)", "schedules and no collision term",
-     "eth_ucy_cal_scept_no_collision.json"),
+     BEFORE_TRACKING),
+    ("the same with ScePT's tracking term from the last decoded mode (the preset now)",
+     "schedules, no collision term, ScePT's tracking term", "eth_ucy_now_tracking_scept.json"),
 )
 
 
@@ -1473,19 +1483,21 @@ RENDERERS["eth_ucy_ped_schedules"] = lambda r: _compare_files(
      "eth_ucy_cal_scept_ped_schedules.json"))
 RENDERERS["eth_ucy_no_collision"] = lambda r: _compare_files(
     r, ("ScePT's pedestrian schedules, collision 1 → 2", "eth_ucy_cal_scept_ped_schedules.json"),
-    ("the same, no collision term (the preset now)", "eth_ucy_cal_scept_no_collision.json"))
-#: Two more of ScePT's behaviours as its code runs them, each probed on the preset now (3 seeds, full budget,
-#: ``--decode-per-n``, on the splits its file holds): (title, arm label, file in ``results/diagnostics``).
+    ("the same, no collision term", BEFORE_TRACKING))
+#: Two more of ScePT's behaviours as its code runs them, each probed on the preset before the tracking term
+#: (:data:`BEFORE_TRACKING`; 3 seeds, full budget, ``--decode-per-n``, on the splits its file holds): (title, arm
+#: label, file in ``results/diagnostics``). The second is the preset now.
 AS_IT_RUNS_PROBES = (
     ("untrained middle layers", "+ `latent.potential_frozen_middle`, `policy.head_frozen_middle`",
      "eth_ucy_now_frozen_middle.json"),
-    ("tracking term from the last decoded mode", "+ `loss.tracking_form=scept`", "eth_ucy_now_tracking_scept.json"),
+    ("tracking term from the last decoded mode", "+ `loss.tracking_form=scept` (the preset now)",
+     "eth_ucy_now_tracking_scept.json"),
 )
 
 
 def eth_ucy_as_it_runs_probes(results: Path) -> str:
-    """The preset now (:data:`ORIGINAL_RERUN_ARMS`' last file) against each of :data:`AS_IT_RUNS_PROBES`."""
-    now = ("the preset now", ORIGINAL_RERUN_ARMS[-1][2])
+    """The preset before the tracking term (:data:`BEFORE_TRACKING`) against each of :data:`AS_IT_RUNS_PROBES`."""
+    now = ("the preset then (tracking averaged over every decoded mode)", BEFORE_TRACKING)
     parts = []
     for title, label, name in AS_IT_RUNS_PROBES:
         probe = results / "diagnostics" / name
@@ -1505,7 +1517,8 @@ def eth_ucy_group_errors(results: Path) -> str:
     if not path.is_file():
         return "- Not run yet."
     body = json.loads(path.read_text())
-    labels = {"scept_original": "original ScePT re-run here", "scept": "`scept` preset now"}
+    labels = {"scept_original": "original ScePT re-run here", "scept": "`scept` preset now",
+              "scept_before_tracking": "`scept` preset before ScePT's tracking term"}
     ns = body["best_of"]
     lines = ["| split | model | seeds | agents | " + " | ".join(f"N = {n} minADE / minFDE" for n in ns) + " |",
              "|" + "---|" * (4 + len(ns))]
@@ -1525,9 +1538,41 @@ def eth_ucy_group_errors(results: Path) -> str:
 RENDERERS["eth_ucy_group_errors"] = eth_ucy_group_errors
 RENDERERS["eth_ucy_preset_now_vs_before"] = lambda r: _compare_files(
     r, ("the preset before (γ centre 3000, collision 1 → 2)", BEFORE_SCHEDULES),
-    ("the preset now (ScePT's γ schedule, no collision term)", "eth_ucy_cal_scept_no_collision.json"),
+    ("ScePT's γ schedule, no collision term", BEFORE_TRACKING),
+    splits=("zara1", "eth"))
+RENDERERS["eth_ucy_preset_tracking_vs_before"] = lambda r: _compare_files(
+    r, ("the preset before (γ centre 3000, collision 1 → 2, our tracking term)", BEFORE_SCHEDULES),
+    ("the preset now (ScePT's γ schedule and tracking term, no collision term)", "eth_ucy_now_tracking_scept.json"),
     splits=("zara1", "eth"))
 RENDERERS["eth_ucy_original_rerun"] = eth_ucy_original_rerun
+
+
+def eth_ucy_curve_table(results: Path, arms: tuple[tuple[str, str], ...] = (
+        ("the preset now", "eth_ucy.json"), ("before the tracking term", f"diagnostics/{BEFORE_TRACKING}"))) -> str:
+    """Seed 0's learning curve (the kept step checkpoints and the end of the budget) of each ``(label, file)`` arm:
+    best of 5 and 20 (joint modes) per split and step, so that curves are quoted from records, not typed."""
+    lines = ["| split | arm | step | N = 5 minADE / minFDE | N = 20 minADE / minFDE |", "|---|---|---|---|---|"]
+    for split in ("zara1", "eth"):
+        for label, name in arms:
+            recs = [r for r in _records(results, name) if r.split == split and r.method == "scept"
+                    and r.modes == "joint"]
+            steps = sorted({r.train_steps for r in recs if r.curve and r.train_steps is not None})
+            for step in [*steps, None]:
+                pick = [r for r in recs if (r.curve and r.train_steps == step) or (step is None and not r.curve)]
+                cells = []
+                for n in (5, 20):
+                    a, f = (_one(pick, metric=f"min_{m}_{n}") for m in ("ade", "fde"))
+                    # the end of the budget: seed 0's own value, as the curve points are seed 0's
+                    va, vf = ((x.seeds[0] if step is None else x.value) if x else None for x in (a, f))
+                    cells.append(f"{va:.3f} / {vf:.3f}" if va is not None and vf is not None else "–")
+                if steps:
+                    end = next((r.train_steps for r in pick if not r.curve), "end")
+                    lines.append(f"| {split} | {label} | {step if step is not None else end} | {cells[0]} | "
+                                 f"{cells[1]} |")
+    return "\n".join(lines)
+
+
+RENDERERS["eth_ucy_tracking_curve_notes"] = eth_ucy_curve_table
 RENDERERS["eth_ucy_per_agent"] = eth_ucy_per_agent
 RENDERERS["eth_ucy_full_vres"] = lambda r: _compare_files(
     r, ("scept, velocity offsets, endpoint selection", "eth_ucy_endpoints_vres.json", "scept"),

@@ -44,6 +44,15 @@ def test_eth_ucy_table_averages_and_published_rows() -> None:
     assert _cells(md, fixed)[-1] == f"{(e[0] + z[0]) / 2:.2f}/{(e[1] + z[1]) / 2:.2f}"
 
 
+def test_eth_ucy_table_labels_external_predictions() -> None:
+    per_scene = {"zara1": {"results": {"scept#s0": {"min_ade_20": 0.3, "min_fde_20": 0.6},
+                                       "scept_original#s0": {"min_ade_20": 0.25, "min_fde_20": 0.5},
+                                       "scept_original#s1": {"min_ade_20": 0.27, "min_fde_20": 0.52}}}}
+    md = eth_ucy_table(per_scene, ["zara1"], external={"scept_original"})
+    assert _cells(md, "**scept** (this repo)")[1] == "0.30/0.60"
+    assert _cells(md, "**scept_original** (external predictions, mean of 2 seeds)")[1] == "0.26/0.51"
+
+
 def _fake_eval(names: list[str]) -> dict[str, Any]:
     res = {}
     for i, n in enumerate(names):

@@ -19,7 +19,7 @@ import datetime
 import os
 import platform
 import time
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -78,16 +78,22 @@ def _method_runs(per_scene: dict[str, dict[str, Any]]) -> dict[str, list[str]]:
     return out
 
 
-def eth_ucy_table(per_scene: dict[str, dict[str, Any]], scenes: Sequence[str], seeds: int = 1) -> str:
+def _origin(method: str, external: Collection[str]) -> str:
+    """Where a method's predictions come from, for table labels: this repo's models, or another code's files."""
+    return "external predictions" if method in external else "this repo"
+
+
+def eth_ucy_table(per_scene: dict[str, dict[str, Any]], scenes: Sequence[str], seeds: int = 1,
+                  external: Collection[str] = ()) -> str:
     """Markdown: ours (per scene and the average over the scenes run; mean over seeds) beside the
-    published rows."""
+    published rows; methods named in ``external`` (replayed predictions of other code) are labelled so."""
     header = ["method", *scenes, "average"]
     rows: list[list[Any]] = []
     for n, runs in _method_runs(per_scene).items():
         ade = [_avg([per_scene[s]["results"][r]["min_ade_20"] for r in runs]) for s in scenes if s in per_scene]
         fde = [_avg([per_scene[s]["results"][r]["min_fde_20"] for r in runs]) for s in scenes if s in per_scene]
         cells = [f"{fmt(a)}/{fmt(f)}" for a, f in zip(ade, fde, strict=True)]
-        label = f"**{n}** (this repo{f', mean of {len(runs)} seeds' if len(runs) > 1 else ''})"
+        label = f"**{n}** ({_origin(n, external)}{f', mean of {len(runs)} seeds' if len(runs) > 1 else ''})"
         rows.append([label, *cells, f"{fmt(_avg(ade))}/{fmt(_avg(fde))}"])
     for name, vals in ETH_UCY_PUBLISHED.items():
         ade = [vals[s][0] for s in scenes]
@@ -302,7 +308,7 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
         records.extend(_split_average_records(records, len(per_scene), date, command))
     if results is not None:
         merge_records(results, records)
-    table = eth_ucy_table(per_scene, [s for s in scenes], seeds)
+    table = eth_ucy_table(per_scene, [s for s in scenes], seeds, external=set(ext_runs))
     meta = {"date": date, "machine": _machine(), "training_seconds": timing, "command": command}
     windows = {s: per_scene[s]["protocol"]["scored_agents"] for s in per_scene}
     md = "\n".join([
@@ -312,7 +318,8 @@ def run_eth_ucy(root: str | Path, out: str | Path, scenes: Sequence[str] = ETH_U
         "past positions only. Published rows are quoted from their papers (not re-run here).", "", table, ""])
     out.mkdir(parents=True, exist_ok=True)
     bars: dict[str, dict[str, float]] = {
-        f"{n} (this repo)": {s: _avg([per_scene[s]["results"][r]["min_fde_20"] for r in runs]) for s in per_scene}
+        f"{n} ({_origin(n, ext_runs)})": {s: _avg([per_scene[s]["results"][r]["min_fde_20"] for r in runs])
+                                          for s in per_scene}
         for n, runs in _method_runs(per_scene).items()}
     bars |= {name.split(",")[0]: {s: vals[s][1] for s in per_scene} for name, vals in ETH_UCY_PUBLISHED.items()}
     plot_grouped_bars(bars, out / "eth_ucy_fde.png", "minFDE_20 [m]", "ETH/UCY leave-one-out, best of 20")
