@@ -77,11 +77,14 @@ SCEPT_PRE_ENC, SCEPT_OBS_HIDDEN, SCEPT_FC, SCEPT_ACC_LIMIT = 16, 32, (128, 64), 
 SCEPT_SIZE_M, SCEPT_DROPOUT, SCEPT_REF = (0.5, 0.5), 0.25, (1.0, 0.1, 0.997)
 
 
-def windows(root: Path, split: str) -> tuple[Tensor, Tensor, Tensor]:
+def windows(root: Path, split: str, world_axes: bool = False) -> tuple[Tensor, Tensor, Tensor]:
     """Criterion-1 windows of ``split`` of the dataset at ``root``: histories ``[W, 8, 5]`` (agent frame: x, y,
     heading, vx, vy), futures ``[W, 12, 2]`` (m) and whether each agent is alone in its clique ``[W]`` (the
-    ``eth_ucy`` preset's clique rule for the ``scept`` variant)."""
-    cfg = variant_config("scept", "eth_ucy", [], root, Path("unused"))
+    ``eth_ucy`` preset's clique rule for the ``scept`` variant). With ``world_axes`` the frame is translated to the
+    agent's current position but keeps the world's axes (ScePT's ``PED_rel_state``,
+    ``encoder.pedestrian_world_axes``) instead of turning to the agent's heading."""
+    axes = [f"model_overrides.encoder.pedestrian_world_axes={str(world_axes).lower()}"]
+    cfg = variant_config("scept", "eth_ucy", axes, root, Path("unused"))
     mc = cfg.model_config()
     tm = mc.time
     ds, former = DatasetDir(root), CliqueFormer(cfg.clique_config())
