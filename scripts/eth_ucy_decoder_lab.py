@@ -33,8 +33,11 @@ windows (split ``<split>``) and for the agents alone in their clique under the p
 Usage::
 
     python scripts/eth_ucy_decoder_lab.py --cache runs/b/eth_ucy/cache [--splits zara1,eth] [--seeds 3]
-        [--steps 1274] [--modes 6] [--decoders mlp,guide_position,guide_velocity_residual]
-        [--results results/diagnostics/eth_ucy_decoder_lab.json]
+        [--steps 1274] [--modes 6] [--decoders mlp,guide_position,guide_velocity_residual,scept_single]
+        [--world-axes] [--results results/diagnostics/eth_ucy_decoder_lab.json]
+
+``--world-axes`` builds the windows in ScePT's pedestrian frame (translated to the agent's current position, world
+axes; ``encoder.pedestrian_world_axes``) instead of the heading-aligned one; the records' methods get ``@world``.
 
 ``--cache`` holds one preprocessed dataset per split (``<cache>/<split>``, as ``simmf benchmark eth-ucy`` writes).
 """
@@ -249,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=1274)
     ap.add_argument("--modes", type=int, default=6)
+    ap.add_argument("--world-axes", action="store_true",
+                    help="windows in ScePT's translation-only pedestrian frame (world axes); methods get '@world'")
     ap.add_argument("--results", type=Path, default=Path("results/diagnostics/eth_ucy_decoder_lab.json"))
     a = ap.parse_args(argv)
     decoders = a.decoders.split(",")
@@ -265,19 +270,20 @@ def main(argv: list[str] | None = None) -> int:
         if not root.is_dir():
             ap.error(f"--cache: {root} is not a preprocessed dataset directory")
         dt = variant_config("scept", "eth_ucy", [], root, Path("unused")).model_config().time.dt
-        train, (th, ty, alone) = windows(root, "train")[:2], windows(root, "test")
+        train, (th, ty, alone) = windows(root, "train", a.world_axes)[:2], windows(root, "test", a.world_axes)
         for decoder in decoders:
             runs = [train_and_score(decoder, s, a.steps, a.modes, dt, train, (th, ty), alone)
                     for s in range(a.seeds)]
             for name, col, n in ((split, 0, int(th.shape[0])), (f"{split}/alone", 2, int(alone.sum()))):
-                common = {"benchmark": "eth_ucy_decoder_lab", "split": name, "method": decoder,
+                method = f"{decoder}@world" if a.world_axes else decoder
+                common = {"benchmark": "eth_ucy_decoder_lab", "split": name, "method": method,
                           "modes": "per_agent", "scored_agents": n, "train_steps": a.steps,
                           "train_wall_s": float(np.mean([r[4] for r in runs])), "threads": 1, "date": today,
                           "command": command}
                 recs = [from_seeds([r[col] for r in runs], metric=f"min_ade_{a.modes}", **common),
                         from_seeds([r[col + 1] for r in runs], metric=f"min_fde_{a.modes}", **common)]
                 merge_records(a.results, recs)
-                print(f"| {name} | {decoder} | {a.seeds} | {recs[0].value:.3f} ± {recs[0].std:.3f} / "
+                print(f"| {name} | {method} | {a.seeds} | {recs[0].value:.3f} ± {recs[0].std:.3f} / "
                       f"{recs[1].value:.3f} ± {recs[1].std:.3f} | {n} |", flush=True)
     return 0
 

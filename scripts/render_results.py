@@ -551,24 +551,47 @@ def eth_ucy_five_splits_both(results: Path) -> str:
 #: ``scripts/eth_ucy_decoder_lab.py``: K-mode winner-takes-all decoders on one agent's history, no full model.
 DECODER_LAB = Path("diagnostics") / "eth_ucy_decoder_lab.json"
 
-#: The lab's decoders, in table order, with their row labels.
+#: The lab's decoders, in table order, with their row labels (``@world``: windows in world axes, ScePT's frame).
 DECODER_LAB_ROWS = (
     ("mlp", "MLP, the waypoints directly"),
     ("guide_position", "the model's guide GRU, outputs the waypoints (ScePT's `guide_output: position`)"),
     ("guide_velocity_residual", "the model's guide GRU, outputs velocity offsets from v0 (`velocity_residual`)"),
+    ("scept_single", "ScePT's single-agent path (its encoder, guide, obs-LSTM controller, double integrator, loss)"),
+    ("mlp@world", "MLP, **world axes** (ScePT's pedestrian frame)"),
+    ("guide_position@world", "the model's guide GRU (waypoints), **world axes**"),
+    ("scept_single@world", "ScePT's single-agent path, **world axes**"),
 )
 
 
+def _group_errors_alone(results: Path, split: str, method: str, n: int) -> tuple[str, int] | None:
+    """``method``'s best of ``n`` over the agents of ``split`` alone in their clique, from
+    ``results/diagnostics/eth_ucy_group_errors.json``: ("ADE ± std / FDE ± std", agents), or None."""
+    path = results / "diagnostics" / "eth_ucy_group_errors.json"
+    if not path.is_file():
+        return None
+    body = json.loads(path.read_text())
+    if body["split"] != split:
+        return None
+    g = body["methods"].get(method, {}).get("groups", {}).get("alone")
+    if not g or f"min_ade_{n}" not in g:
+        return None
+    a, f = g[f"min_ade_{n}"], g[f"min_fde_{n}"]
+    return f"{a['mean']:.3f} ± {a['std']:.3f} / {f['mean']:.3f} ± {f['std']:.3f}", round(g["agents"]["mean"])
+
+
 def eth_ucy_decoder_lab(results: Path) -> str:
-    """The decoder lab (:data:`DECODER_LAB`): best of K per decoder and split (mean ± std over seeds), with the
-    original ScePT's best of 5 and 20 and the scept preset's best of 20 (``results/eth_ucy.json``) for scale."""
+    """The decoder lab (:data:`DECODER_LAB`): best of K per decoder and split (mean ± std over seeds; ``<split>/alone``
+    the agents alone in their clique), with, for scale, the original ScePT's best of 5 and 20 and the scept preset's
+    best of 20 (``results/eth_ucy.json``), and for the lone agents both models' best of K from the group errors."""
     recs = read_records(results / DECODER_LAB)
     if not recs:
         return "- Not run yet."
     k = int(recs[0].metric.rsplit("_", 1)[1])
     lines = [f"| split | decoder (K = {k} modes, winner-takes-all) | steps | seeds | minADE_{k} / minFDE_{k} | "
              "test windows | train s per seed |", "|---|---|---|---|---|---|---|"]
-    for split in sorted({r.split for r in recs}, key=lambda sp: (sp != "zara1", sp)):
+    now = [r for r in read_records(results / "eth_ucy.json") if not r.curve and r.method == "scept"
+           and r.modes == "joint"]
+    for split in sorted({r.split for r in recs}, key=lambda sp: (not sp.startswith("zara1"), sp)):
         for method, label in DECODER_LAB_ROWS:
             a = _one(recs, split=split, method=method, metric=f"min_ade_{k}")
             f = _one(recs, split=split, method=method, metric=f"min_fde_{k}")
@@ -576,15 +599,22 @@ def eth_ucy_decoder_lab(results: Path) -> str:
                 continue
             lines.append(f"| {split} | {label} | {a.train_steps} | {len(a.seeds)} | {fmt_mean_std(a)} / "
                          f"{fmt_mean_std(f)} | {a.scored_agents:,} | {a.train_wall_s or 0:.0f} |")
+        base = split.removesuffix("/alone")
+        if split.endswith("/alone"):
+            for method, label in (("scept_original", "original ScePT re-run here"), ("scept", "the `scept` preset")):
+                got = _group_errors_alone(results, base, method, k)
+                if got is not None:
+                    lines.append(f"| {split} | *for scale:* {label}, best of {k} (all its categories; group errors) | "
+                                 f"1274 | 3 | {got[0]} | {got[1]:,} | – |")
+            continue
         orig = SCEPT_ORIGINAL_ETH_UCY.get(split)
         if orig is not None:
             lines.append(f"| {split} | *for scale:* original ScePT, best of 5 / best of 20 (joint modes) | 1274 | 1 | "
                          f"{orig[5][0]:.3f} / {orig[5][1]:.3f}; {orig[20][0]:.3f} / {orig[20][1]:.3f} | "
                          f"{SCEPT_ORIGINAL_SCORED_AGENTS[split]:,} | – |")
-        cal = [r for r in read_records(results / CAL_WIRING) if not r.curve and r.method == "scept"
-               and r.modes == "joint" and r.split == split]
+        cal = [r for r in now if r.split == split]
         if cal:
-            lines.append(f"| {split} | *for scale:* the `scept` preset, best of 20 (joint modes) | "
+            lines.append(f"| {split} | *for scale:* the `scept` preset now, best of 20 (joint modes) | "
                          f"{cal[0].train_steps} | {len(cal[0].seeds)} | {_pair(cal, 20, {})} | "
                          f"{cal[0].scored_agents:,} | – |")
     commands = sorted({r.command for r in recs})
