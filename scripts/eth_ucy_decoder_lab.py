@@ -23,7 +23,10 @@ parametrised. Decoders:
   relative to the last waypoint, the gap to the next one, the agent's size, the obs LSTM's output and z; MLP
   [128, 64] whose middle layer is never trained) and double-integrator dynamics. Each mode's loss is ScePT's:
   ``||rollout - future||_F + reference(step) * ||guide - future||_F`` (reference 1 -> 0.1 by 0.997 per step),
-  plus its tracking term from the last mode; the winner-takes-all is over that sum.
+  plus its tracking term from the last mode; the winner-takes-all is over that sum;
+* ``scept_guide``: the same model scored and trained on its guide's waypoints alone (winner-takes-all on
+  ``||guide - future||_F``; the controller is built but unused): ScePT's guide form against the model's
+  (``guide_position``) without a controller.
 
 Windows are the *criterion 1* ones (all 8 history and 12 future frames) of every training and test sample of the
 benchmark cache; the test scores are minADE_K / minFDE_K (:mod:`simmf.metrics`) over all K modes, for all test
@@ -69,7 +72,7 @@ from simmf.scene.types import AgentType
 from simmf.sources.dataset_dir import DatasetDir
 from simmf.training.data import SampleIndex
 
-DECODERS = ("mlp", "guide_position", "guide_velocity_residual", "scept_single")
+DECODERS = ("mlp", "guide_position", "guide_velocity_residual", "scept_single", "scept_guide")
 BATCH_WINDOWS = 256
 LR = 1.5e-3
 ENC_HIDDEN = 32
@@ -211,14 +214,17 @@ def train_and_score(decoder: str, seed: int, steps: int, k: int, dt: float, trai
     agents alone in their clique, train seconds)."""
     torch.manual_seed(seed)
     (hx, hy), (tx, ty) = train, test
-    net: nn.Module = ScePTSingle(k, hy.shape[1], dt) if decoder == "scept_single" else Lab(decoder, k, hy.shape[1], dt)
+    scept = decoder.startswith("scept_")
+    net: nn.Module = ScePTSingle(k, hy.shape[1], dt) if scept else Lab(decoder, k, hy.shape[1], dt)
     opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=LR)
     gen = torch.Generator().manual_seed(seed)
     t0 = time.perf_counter()
     net.train()
     for step in tqdm(range(steps), desc=f"{decoder} seed {seed}", leave=False):
         i = torch.randint(0, hx.shape[0], (BATCH_WINDOWS,), generator=gen)
-        if isinstance(net, ScePTSingle):  # ScePT's mode loss: rollout + reference(step) * guide, plus tracking
+        if decoder == "scept_guide":  # the guide's waypoints are the modes
+            loss = _frobenius(net(hx[i])[1] - hy[i][:, None]).min(1).values.mean()
+        elif isinstance(net, ScePTSingle):  # ScePT's mode loss: rollout + reference(step) * guide, plus tracking
             roll, wp, tracking = net(hx[i])
             ref = max(SCEPT_REF[1], SCEPT_REF[0] * SCEPT_REF[2] ** step)
             per_mode = _frobenius(roll - hy[i][:, None]) + ref * _frobenius(wp - hy[i][:, None])
@@ -232,7 +238,8 @@ def train_and_score(decoder: str, seed: int, steps: int, k: int, dt: float, trai
     net.eval()
     with torch.no_grad():
         chunks = [net(tx[j:j + 512]) for j in range(0, tx.shape[0], 512)]
-        pred = torch.cat([c[0] if isinstance(c, tuple) else c for c in chunks]).double().numpy()
+        col = 1 if decoder == "scept_guide" else 0
+        pred = torch.cat([c[col] if isinstance(c, tuple) else c for c in chunks]).double().numpy()
     gt = ty.double().numpy()
     ade, fde = min_ade(pred, gt), min_fde(pred, gt)
     alone = test_alone.numpy()

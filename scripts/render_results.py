@@ -601,7 +601,7 @@ def eth_ucy_decoder_lab(results: Path) -> str:
                          f"{fmt_mean_std(f)} | {a.scored_agents:,} | {a.train_wall_s or 0:.0f} |")
         base = split.removesuffix("/alone")
         if split.endswith("/alone"):
-            for method, label in (("scept_original", "original ScePT re-run here"), ("scept", "the `scept` preset")):
+            for method, label in GROUP_ERROR_LABELS.items():
                 got = _group_errors_alone(results, base, method, k)
                 if got is not None:
                     lines.append(f"| {split} | *for scale:* {label}, best of {k} (all its categories; group errors) | "
@@ -1540,6 +1540,12 @@ def eth_ucy_as_it_runs_probes(results: Path) -> str:
 RENDERERS["eth_ucy_as_it_runs_probes"] = eth_ucy_as_it_runs_probes
 
 
+#: Row labels of the group errors' methods. Its ``scept`` runs are the calibration run before ScePT's tracking term
+#: joined the preset (the ``runs/g15c`` checkpoints of :data:`BEFORE_TRACKING`).
+GROUP_ERROR_LABELS = {"scept_original": "original ScePT re-run here",
+                      "scept": "`scept` preset before ScePT's tracking term"}
+
+
 def eth_ucy_group_errors(results: Path) -> str:
     """``results/diagnostics/eth_ucy_group_errors.json`` (``scripts/eth_ucy_group_errors.py``): best of N by the
     size of the group each model predicted an agent in, mean ± std over seeds."""
@@ -1547,8 +1553,7 @@ def eth_ucy_group_errors(results: Path) -> str:
     if not path.is_file():
         return "- Not run yet."
     body = json.loads(path.read_text())
-    labels = {"scept_original": "original ScePT re-run here", "scept": "`scept` preset now",
-              "scept_before_tracking": "`scept` preset before ScePT's tracking term"}
+    labels = GROUP_ERROR_LABELS
     ns = body["best_of"]
     lines = ["| split | model | seeds | agents | " + " | ".join(f"N = {n} minADE / minFDE" for n in ns) + " |",
              "|" + "---|" * (4 + len(ns))]
