@@ -57,7 +57,12 @@ GUIDE_VELOCITY_RESIDUAL = Path("diagnostics") / "eth_ucy_cal_guide_velocity_resi
 #: until then, without its learning curve): the preset the probes of ScePT's "as it runs" behaviours were added to.
 BEFORE_TRACKING = "eth_ucy_cal_scept_no_collision.json"
 
+#: The preset now with ScePT's pedestrian frame (``encoder.pedestrian_world_axes``; 3 seeds, full budget).
+NOW_WORLD_AXES = "eth_ucy_now_world_axes.json"
+
 CALIBRATION_OTHERS: tuple[tuple[Path, str], ...] = (
+    (Path("diagnostics") / NOW_WORLD_AXES,
+     "the preset now with `encoder.pedestrian_world_axes=true` (ScePT's pedestrian frame: world axes; probe)"),
     (Path("diagnostics") / BEFORE_TRACKING,
      "`scept` preset before ScePT's tracking term (its schedules, no collision term; tracking averaged over every "
      "decoded mode)"),
@@ -68,7 +73,7 @@ CALIBRATION_OTHERS: tuple[tuple[Path, str], ...] = (
     (Path("diagnostics") / "eth_ucy_cal_batch_rule.json",
      "the preset with the batch size from every training sample (the rule now; probe)"),
     (Path("diagnostics") / "eth_ucy_cal_ped_world_axes.json",
-     "the preset with `encoder.pedestrian_world_axes=true` (ScePT's pedestrian frame; probe)"),
+     "the preset before the schedules with `encoder.pedestrian_world_axes=true` (probe)"),
     (BEFORE_WIRING, "`scept` preset before the policy wiring (its policy reads the history encoding)"),
     (Path("diagnostics") / "eth_ucy_cal_init10.json",
      "the preset before the policy wiring, with `latent.potential_init_scale=10` (probe)"),
@@ -1241,12 +1246,11 @@ def _target_calibration(results: Path) -> list[tuple[str, str, str]]:
                              f"{label}, 1,274 steps: " + ", ".join(parts) + f" of the original ({seeds} seeds)",
                              "met" if ok else "not met"))
     rerun = [r for r in _records(results, str(ORIGINAL_RERUN)) if not r.curve]
-    # the preset as it is now (the last arm of ORIGINAL_RERUN_ARMS that was run), else the one in the re-run's call
+    # the preset as it is now (its arm in ORIGINAL_RERUN_ARMS), else the one in the re-run's call
     preset, preset_label = rerun, "the `scept` preset"
-    for _label, _short, name in ORIGINAL_RERUN_ARMS:
-        if (results / "diagnostics" / name).is_file():
-            preset = [r for r in _records(results, f"diagnostics/{name}") if not r.curve]
-            preset_label = "the `scept` preset now (ScePT's pedestrian schedules and tracking term, no collision term)"
+    if (results / "diagnostics" / PRESET_NOW_ARM).is_file():
+        preset = [r for r in _records(results, f"diagnostics/{PRESET_NOW_ARM}") if not r.curve]
+        preset_label = "the `scept` preset now (ScePT's pedestrian schedules and tracking term, no collision term)"
     for split in ("zara1", "eth"):
         parts, ok, n_seeds = [], True, (0, 0)
         for n in (5, 20):
@@ -1445,7 +1449,11 @@ ORIGINAL_RERUN_ARMS = (
      BEFORE_TRACKING),
     ("the same with ScePT's tracking term from the last decoded mode (the preset now)",
      "schedules, no collision term, ScePT's tracking term", "eth_ucy_now_tracking_scept.json"),
+    ("the preset now with ScePT's pedestrian frame (`encoder.pedestrian_world_axes`; probe)",
+     "the preset now with world axes", "eth_ucy_now_world_axes.json"),
 )
+#: The arm of :data:`ORIGINAL_RERUN_ARMS` that is the preset as it is now (the scorecard's re-run row reads it).
+PRESET_NOW_ARM = "eth_ucy_now_tracking_scept.json"
 
 
 def eth_ucy_original_rerun(results: Path) -> str:
@@ -1580,6 +1588,9 @@ RENDERERS["eth_ucy_preset_tracking_vs_before"] = lambda r: _compare_files(
     ("the preset now (ScePT's γ schedule and tracking term, no collision term)", "eth_ucy_now_tracking_scept.json"),
     splits=("zara1", "eth"))
 RENDERERS["eth_ucy_original_rerun"] = eth_ucy_original_rerun
+RENDERERS["eth_ucy_now_world_axes"] = lambda r: _compare_files(
+    r, ("the preset now (heading-aligned pedestrian frames)", "eth_ucy_now_tracking_scept.json"),
+    ("+ `encoder.pedestrian_world_axes=true` (ScePT's frame: world axes)", NOW_WORLD_AXES), splits=("zara1", "eth"))
 
 
 def eth_ucy_curve_table(results: Path, arms: tuple[tuple[str, str], ...] = (
