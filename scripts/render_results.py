@@ -35,8 +35,8 @@ DOCUMENTS = ("README.md", "docs/ETH_UCY.md")
 AGGLOMERATE = Path("diagnostics") / "eth_ucy_agglomerate.json"
 
 #: The row label of the current calibration run (``results/eth_ucy.json``).
-NOW_LABEL = ("`scept` preset (this repo): ScePT's clique split, policy wiring, pedestrian schedules and tracking "
-             "term")
+NOW_LABEL = ("`scept` preset (this repo): ScePT's clique split, policy wiring, pedestrian schedules, tracking term "
+             "and pedestrian frame")
 #: The calibration run before ScePT's pedestrian schedules joined the ``eth_ucy`` train preset (γ centre 3000, width
 #: 1000; collision weight 1 -> 2; batch size from the 64-sample probe): ``results/eth_ucy.json`` until then.
 CAL_WIRING = Path("diagnostics") / "eth_ucy_cal_wiring.json"
@@ -58,12 +58,16 @@ GUIDE_VELOCITY_RESIDUAL = Path("diagnostics") / "eth_ucy_cal_guide_velocity_resi
 #: until then, without its learning curve): the preset the probes of ScePT's "as it runs" behaviours were added to.
 BEFORE_TRACKING = "eth_ucy_cal_scept_no_collision.json"
 
-#: The preset now with ScePT's pedestrian frame (``encoder.pedestrian_world_axes``; 3 seeds, full budget).
+#: The preset now, ScePT's pedestrian frame (``encoder.pedestrian_world_axes``) included: the same runs as
+#: ``results/eth_ucy.json`` (without the learning curve), as they were probed before the frame joined the preset.
 NOW_WORLD_AXES = "eth_ucy_now_world_axes.json"
+#: The calibration run before ScePT's pedestrian frame joined the preset (ScePT's tracking term in; learning curve
+#: included): ``results/eth_ucy.json`` until then.
+BEFORE_FRAME = "eth_ucy_now_tracking_scept.json"
 
 CALIBRATION_OTHERS: tuple[tuple[Path, str], ...] = (
-    (Path("diagnostics") / NOW_WORLD_AXES,
-     "the preset now with `encoder.pedestrian_world_axes=true` (ScePT's pedestrian frame: world axes; probe)"),
+    (Path("diagnostics") / BEFORE_FRAME,
+     "`scept` preset before ScePT's pedestrian frame (heading-aligned frames; ScePT's tracking term in)"),
     (Path("diagnostics") / BEFORE_TRACKING,
      "`scept` preset before ScePT's tracking term (its schedules, no collision term; tracking averaged over every "
      "decoded mode)"),
@@ -1252,7 +1256,7 @@ def _target_calibration(results: Path) -> list[tuple[str, str, str]]:
     arms: list[tuple[list[Record], str]] = [(rerun, "the `scept` preset")]
     if (results / "diagnostics" / PRESET_NOW_ARM).is_file():
         arms = [([r for r in _records(results, f"diagnostics/{PRESET_NOW_ARM}") if not r.curve],
-                 "the `scept` preset now (ScePT's pedestrian schedules and tracking term, no collision term)")]
+                 "the `scept` preset now (ScePT's pedestrian schedules, tracking term and frame)")]
     for name, label in RERUN_TARGET_PROBES:
         if (results / "diagnostics" / name).is_file():
             arms.append(([r for r in _records(results, f"diagnostics/{name}") if not r.curve], label))
@@ -1452,16 +1456,15 @@ ORIGINAL_RERUN_ARMS = (
      "eth_ucy_cal_scept_ped_schedules.json"),
     ("the same with the collision term off (ScePT's, as it runs)", "schedules and no collision term",
      BEFORE_TRACKING),
-    ("the same with ScePT's tracking term from the last decoded mode (the preset now)",
-     "schedules, no collision term, ScePT's tracking term", "eth_ucy_now_tracking_scept.json"),
-    ("the preset now with ScePT's pedestrian frame (`encoder.pedestrian_world_axes`; probe)",
-     "the preset now with world axes", "eth_ucy_now_world_axes.json"),
+    ("the same with ScePT's tracking term from the last decoded mode", "schedules, no collision term, ScePT's "
+     "tracking term", BEFORE_FRAME),
+    ("the same with ScePT's pedestrian frame, world axes (the preset now)", "the preset now (ScePT's frame)",
+     NOW_WORLD_AXES),
 )
 #: The arm of :data:`ORIGINAL_RERUN_ARMS` that is the preset as it is now (the scorecard's re-run row reads it).
-PRESET_NOW_ARM = "eth_ucy_now_tracking_scept.json"
+PRESET_NOW_ARM = NOW_WORLD_AXES
 #: Probes of the preset now scored against the re-run in the scorecard too: (file in ``results/diagnostics``, label).
-RERUN_TARGET_PROBES = (("eth_ucy_now_world_axes.json",
-                        "probe: the preset now with ScePT's pedestrian frame (`encoder.pedestrian_world_axes`)"),)
+RERUN_TARGET_PROBES: tuple[tuple[str, str], ...] = ()
 
 
 def eth_ucy_original_rerun(results: Path) -> str:
@@ -1536,8 +1539,7 @@ RENDERERS["eth_ucy_no_collision"] = lambda r: _compare_files(
 AS_IT_RUNS_PROBES = (
     ("untrained middle layers", "+ `latent.potential_frozen_middle`, `policy.head_frozen_middle`",
      "eth_ucy_now_frozen_middle.json"),
-    ("tracking term from the last decoded mode", "+ `loss.tracking_form=scept` (the preset now)",
-     "eth_ucy_now_tracking_scept.json"),
+    ("tracking term from the last decoded mode", "+ `loss.tracking_form=scept` (in the preset since)", BEFORE_FRAME),
 )
 
 
@@ -1593,16 +1595,18 @@ RENDERERS["eth_ucy_preset_now_vs_before"] = lambda r: _compare_files(
     splits=("zara1", "eth"))
 RENDERERS["eth_ucy_preset_tracking_vs_before"] = lambda r: _compare_files(
     r, ("the preset before (γ centre 3000, collision 1 → 2, our tracking term)", BEFORE_SCHEDULES),
-    ("the preset now (ScePT's γ schedule and tracking term, no collision term)", "eth_ucy_now_tracking_scept.json"),
+    ("ScePT's γ schedule and tracking term, no collision term", BEFORE_FRAME),
     splits=("zara1", "eth"))
 RENDERERS["eth_ucy_original_rerun"] = eth_ucy_original_rerun
 RENDERERS["eth_ucy_now_world_axes"] = lambda r: _compare_files(
-    r, ("the preset now (heading-aligned pedestrian frames)", "eth_ucy_now_tracking_scept.json"),
-    ("+ `encoder.pedestrian_world_axes=true` (ScePT's frame: world axes)", NOW_WORLD_AXES), splits=("zara1", "eth"))
+    r, ("heading-aligned pedestrian frames (before)", BEFORE_FRAME),
+    ("+ `encoder.pedestrian_world_axes=true` (ScePT's frame: world axes; the preset now)", NOW_WORLD_AXES),
+    splits=("zara1", "eth"))
 
 
 def eth_ucy_curve_table(results: Path, arms: tuple[tuple[str, str], ...] = (
-        ("the preset now", "eth_ucy.json"), ("before the tracking term", f"diagnostics/{BEFORE_TRACKING}"))) -> str:
+        ("the preset now", "eth_ucy.json"), ("before ScePT's frame", f"diagnostics/{BEFORE_FRAME}"),
+        ("before the tracking term", f"diagnostics/{BEFORE_TRACKING}"))) -> str:
     """Seed 0's learning curve (the kept step checkpoints and the end of the budget) of each ``(label, file)`` arm:
     best of 5 and 20 (joint modes) per split and step, so that curves are quoted from records, not typed."""
     lines = ["| split | arm | step | N = 5 minADE / minFDE | N = 20 minADE / minFDE |", "|---|---|---|---|---|"]

@@ -78,6 +78,17 @@ def test_eth_ucy_annealers_follow_scept_pedestrian_config() -> None:
     assert load_model_config("scept").loss.tracking_form == "mean"  # the driving preset keeps ours
 
 
+def test_eth_ucy_pedestrian_frame_is_scepts_and_driving_keeps_heading_frames() -> None:
+    """ScePT's ``PED_rel_state`` translates pedestrian states without turning them: the ``eth_ucy`` preset does so for
+    every variant; the driving presets keep heading-aligned frames."""
+    from simmf.training.config import load_train_config
+
+    for model in ("scept", "simmf"):
+        assert load_train_config("eth_ucy", [f"model={model}"]).model_config().encoder.pedestrian_world_axes
+    for name in ("simmf", "scept"):
+        assert not load_model_config(name).encoder.pedestrian_world_axes
+
+
 
 
 def test_dict_and_json_round_trip() -> None:

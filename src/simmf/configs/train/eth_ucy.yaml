@@ -3,7 +3,7 @@
 # K = 6, cliques of up to 5 within 4 m over a 13-step propagation, 5 + 5 training modes, its policy wiring
 # (obs LSTM without the history encoding, guide started from [x, z]), CVaR level
 # 0.05 -> 0.5, KL weight 0 -> 100, reference weight 1 -> 0.1, its tracking term from the last decoded mode,
-# no collision term (ScePT's is inert, below),
+# its translation-only pedestrian frame, no collision term (ScePT's is inert, below),
 # Adam 1.5e-3 decayed 0.9999 per iteration, gradient values clipped at 1, batches of 256 cliques.
 # The budget is a number of optimisation steps (never a wall-clock cap): ScePT's 7 epochs of
 # 1,274 iterations on this machine type.
@@ -13,7 +13,9 @@ model_overrides:
   agent_types: [PEDESTRIAN]
   time: {dt: 0.4, history_frames: 8, horizon_steps: 12}
   map: {enabled: false, types: []}
-  encoder: {node_hidden: 32, edge_hidden: 32, future_hidden: 32}
+  # ScePT's PED_rel_state: pedestrian frames are translated to the agent, not turned to its heading (world axes).
+  # On zara1 this is worth 11-15 % at best of 5 and 20 (zara2, the same street and camera, is in its training set)
+  encoder: {node_hidden: 32, edge_hidden: 32, future_hidden: 32, pedestrian_world_axes: true}
   latent:
     num_categories: 6
     max_enumeration: 7776   # 6^5: every clique of up to 5 enumerated exactly, as ScePT
