@@ -1558,10 +1558,10 @@ def eth_ucy_as_it_runs_probes(results: Path) -> str:
 RENDERERS["eth_ucy_as_it_runs_probes"] = eth_ucy_as_it_runs_probes
 
 
-#: Row labels of the group errors' methods. Its ``scept`` runs are the calibration run before ScePT's tracking term
-#: joined the preset (the ``runs/g15c`` checkpoints of :data:`BEFORE_TRACKING`).
-GROUP_ERROR_LABELS = {"scept_original": "original ScePT re-run here",
-                      "scept": "`scept` preset before ScePT's tracking term"}
+#: Row labels of the group errors' methods: ``scept`` is the calibration run now (``results/eth_ucy.json``),
+#: ``scept_before_tracking`` the one before ScePT's tracking term and frame (:data:`BEFORE_TRACKING`).
+GROUP_ERROR_LABELS = {"scept_original": "original ScePT re-run here", "scept": "`scept` preset now",
+                      "scept_before_tracking": "`scept` preset before ScePT's tracking term and frame"}
 
 
 def eth_ucy_group_errors(results: Path) -> str:
