@@ -567,6 +567,7 @@ DECODER_LAB_ROWS = (
     ("guide_position", "the model's guide GRU, outputs the waypoints (ScePT's `guide_output: position`)"),
     ("guide_velocity_residual", "the model's guide GRU, outputs velocity offsets from v0 (`velocity_residual`)"),
     ("scept_single", "ScePT's single-agent path (its encoder, guide, obs-LSTM controller, double integrator, loss)"),
+    ("scept_guide", "ScePT's guide alone (the same model's waypoints, no controller)"),
     ("mlp@world", "MLP, **world axes** (ScePT's pedestrian frame)"),
     ("guide_position@world", "the model's guide GRU (waypoints), **world axes**"),
     ("scept_single@world", "ScePT's single-agent path, **world axes**"),
