@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import itertools
 import sys
 import time
 from pathlib import Path
@@ -67,6 +66,7 @@ from simmf.metrics.displacement import min_ade, min_fde
 from simmf.model.batch import build_clique_batch
 from simmf.model.dynamics import DOUBLE_INTEGRATOR
 from simmf.model.encoders import NodeHistoryEncoder
+from simmf.model.latent import mlp
 from simmf.model.policy import ClosedLoopPolicy, guide_waypoint
 from simmf.scene.types import AgentType
 from simmf.sources.dataset_dir import DatasetDir
@@ -145,22 +145,18 @@ class Lab(nn.Module):
         return torch.stack(out, 1).reshape(w, self.k, self.horizon, 2)
 
 
-def _simplelinear(n_in: int, hidden: tuple[int, ...], n_out: int) -> nn.ModuleList:
-    """ScePT's ``simplelinear``: ``Linear(n_in, h0)``, then ``Linear(h_i, h_i+1)`` for the middle layers, then
-    ``Linear(h_last, n_out)``, ReLU between them. ScePT keeps the middle layers in a plain list, so they are never
-    trained: here they are built the same way and frozen."""
-    layers = nn.ModuleList([nn.Linear(n_in, hidden[0]),
-                            *(nn.Linear(a, b) for a, b in itertools.pairwise(hidden)),
-                            nn.Linear(hidden[-1], n_out)])
-    for mid in list(layers)[1:-1]:
+def _simplelinear(n_in: int, hidden: tuple[int, ...], n_out: int) -> nn.Module:
+    """ScePT's ``simplelinear``: the model's :func:`simmf.model.latent.mlp` (Linear, ReLU between them), with its
+    middle Linear layers frozen: ScePT keeps them in a plain list, so they are never trained."""
+    net = mlp([n_in, *hidden, n_out])
+    for mid in _linears(net)[1:-1]:
         mid.requires_grad_(False)
-    return layers
+    return net
 
 
-def _run_simplelinear(layers: nn.ModuleList, x: Tensor) -> Tensor:
-    for i, layer in enumerate(layers):
-        x = layer(x if i == 0 else torch.relu(x))
-    return x
+def _linears(net: nn.Module) -> list[nn.Linear]:
+    """The Linear layers of ``net``, in order."""
+    return [m for m in net.modules() if isinstance(m, nn.Linear)]
 
 
 class ScePTSingle(nn.Module):
@@ -187,7 +183,7 @@ class ScePTSingle(nn.Module):
     def forward(self, hist: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         w, k, t_h = hist.shape[0], self.k, self.horizon
         state_hist = hist[..., [0, 1, 3, 4]]  # x, y, vx, vy relative to the current position
-        x = self.drop(self.lstm(_run_simplelinear(self.pre, state_hist))[0][:, -1])  # [W, 32]
+        x = self.drop(self.lstm(self.pre(state_hist))[0][:, -1])  # [W, 32]
         z = F.one_hot(torch.arange(k).repeat(w), k).to(x.dtype)  # rows: (window, category)
         xz = torch.cat([x.repeat_interleave(k, 0), z], -1)
         wp = self.guide_proj(self.guide(xz[:, None].expand(-1, t_h, -1), self.guide_h0(xz)[None])[0])  # [R, T, 2]
@@ -201,7 +197,7 @@ class ScePTSingle(nn.Module):
             rel = s0 if t == 0 else torch.cat([p - wp[:, t - 1], v], -1)
             tracking = tracking + torch.linalg.norm(rel[last, :2]) / w
             h, c = self.obs_lstm(zeros, (h, c))
-            a = torch.tanh(_run_simplelinear(self.action, torch.cat([rel, wp[:, t] - p, size, h, z], -1)))
+            a = torch.tanh(self.action(torch.cat([rel, wp[:, t] - p, size, h, z], -1)))
             a = a * SCEPT_ACC_LIMIT
             p, v = p + (v + 0.5 * a * self.dt) * self.dt, v + a * self.dt
             out.append(p)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import itertools
 import json
 import math
 import re
@@ -1234,8 +1233,7 @@ def _target_calibration(results: Path) -> list[tuple[str, str, str]]:
     rows = []
     for name, label in (("eth_ucy.json", "the `scept` preset"),
                         ("diagnostics/eth_ucy_endpoints_vres.json",
-                         "closest probe: velocity-offset guide + endpoint selection"),
-                        *((f"diagnostics/{name}", label) for name, label in RERUN_TARGET_PROBES)):
+                         "closest probe: velocity-offset guide + endpoint selection")):
         recs = [r for r in _records(results, name) if not r.curve]
         for split in ("zara1", "eth"):
             parts, ok, seeds = [], True, 0
@@ -1253,15 +1251,12 @@ def _target_calibration(results: Path) -> list[tuple[str, str, str]]:
                              f"{label}, 1,274 steps: " + ", ".join(parts) + f" of the original ({seeds} seeds)",
                              "met" if ok else "not met"))
     rerun = [r for r in _records(results, str(ORIGINAL_RERUN)) if not r.curve]
-    # the preset as it is now (its arm in ORIGINAL_RERUN_ARMS), else the one in the re-run's call; then the probes
-    arms: list[tuple[list[Record], str]] = [(rerun, "the `scept` preset")]
+    # the preset as it is now (its arm in ORIGINAL_RERUN_ARMS), else the one in the re-run's call
+    preset, preset_label = rerun, "the `scept` preset"
     if (results / "diagnostics" / PRESET_NOW_ARM).is_file():
-        arms = [([r for r in _records(results, f"diagnostics/{PRESET_NOW_ARM}") if not r.curve],
-                 "the `scept` preset now (ScePT's pedestrian schedules, tracking term and frame)")]
-    for name, label in RERUN_TARGET_PROBES:
-        if (results / "diagnostics" / name).is_file():
-            arms.append(([r for r in _records(results, f"diagnostics/{name}") if not r.curve], label))
-    for (preset, preset_label), split in itertools.product(arms, ("zara1", "eth")):
+        preset = [r for r in _records(results, f"diagnostics/{PRESET_NOW_ARM}") if not r.curve]
+        preset_label = "the `scept` preset now (ScePT's pedestrian schedules, tracking term and frame)"
+    for split in ("zara1", "eth"):
         parts, ok, n_seeds = [], True, (0, 0)
         for n in (5, 20):
             for m in ("ADE", "FDE"):
@@ -1464,8 +1459,6 @@ ORIGINAL_RERUN_ARMS = (
 )
 #: The arm of :data:`ORIGINAL_RERUN_ARMS` that is the preset as it is now (the scorecard's re-run row reads it).
 PRESET_NOW_ARM = NOW_WORLD_AXES
-#: Probes of the preset now scored against the re-run in the scorecard too: (file in ``results/diagnostics``, label).
-RERUN_TARGET_PROBES: tuple[tuple[str, str], ...] = ()
 
 
 def eth_ucy_original_rerun(results: Path) -> str:

@@ -55,16 +55,16 @@ def test_scept_single_middle_layers_stay_untrained() -> None:
     lab = _lab()
     torch.manual_seed(1)
     net = lab.ScePTSingle(6, 12, 0.4)
-    frozen = [m.weight.detach().clone() for layers in (net.pre, net.action) for m in list(layers)[1:-1]]
-    assert len(frozen) == 2  # pre-encoder 64 -> 32, action MLP 128 -> 64
-    trained = net.action[0].weight.detach().clone()
+    middle = [m for layers in (net.pre, net.action) for m in lab._linears(layers)[1:-1]]
+    assert [tuple(m.weight.shape) for m in middle] == [(32, 64), (64, 128)]  # pre-encoder 64 -> 32, action 128 -> 64
+    frozen = [m.weight.detach().clone() for m in middle]
+    trained = lab._linears(net.action)[0].weight.detach().clone()
     opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=1e-2)
     roll, wp, tracking = net(_histories(8))
     (roll.square().mean() + wp.square().mean() + tracking).backward()
     opt.step()
-    after = [m.weight for layers in (net.pre, net.action) for m in list(layers)[1:-1]]
-    assert all(torch.equal(a, b) for a, b in zip(frozen, after, strict=True))
-    assert not torch.equal(trained, net.action[0].weight)
+    assert all(torch.equal(a, m.weight) for a, m in zip(frozen, middle, strict=True))
+    assert not torch.equal(trained, lab._linears(net.action)[0].weight)
 
 
 @pytest.mark.parametrize("decoder", ["mlp", "scept_single"])
